@@ -1,0 +1,14 @@
+"""Plant models: the nonlinear HSV of eqs. (1)-(3), its coefficient sets, trim and
+linearisation, and the paper's printed linear model."""
+
+from .aero import AeroSet, PolynomialTable, load_aero
+from .hsv import INPUT_NAMES, STATE_NAMES, FlightCondition, HSVModel
+from .linearize import PAPER_C, PAPER_D, LinearModel, linearize
+from .trim import TrimPoint, TrimSpec, trim
+from .vehicle import Vehicle, load_vehicle
+
+__all__ = [
+    "AeroSet", "PolynomialTable", "load_aero", "HSVModel", "FlightCondition", "STATE_NAMES",
+    "INPUT_NAMES", "LinearModel", "linearize", "PAPER_C", "PAPER_D", "TrimPoint", "TrimSpec",
+    "trim", "Vehicle", "load_vehicle",
+]

@@ -1,0 +1,390 @@
+"""Aerodynamic coefficient sets, eq. (3): data files, validation and a compiled evaluator.
+
+A coefficient set gives the six coefficients ``Cx, Cy, Cz, mx, my, mz`` of eq. (2) as
+polynomials in the Mach number, the angles and the deflections. Two file formats exist:
+
+``format = "paper"``
+    The exact term structure of eq. (3), one key per term (``Cx0``, ``CxMa``, ``Cxad1``, ...).
+``format = "winged-cone"``
+    The NASA winged-cone high-speed polynomials (Keshmiri fits), one table per component
+    (``CLa``, ``CL_e``, ``Cnr``, ...), each keyed by monomials of ``A`` (angle of attack),
+    ``M`` (Mach) and ``D`` (the surface's deflection), e.g. ``A2M2D2``. They are mapped onto
+    the paper's axes (x forward, y up, z right): ``Cy = CL``, ``Cz = CY``, ``Cx = CD``,
+    ``mx = (b/L) Cl``, ``my = -(b/L) Cn``, ``mz = (c/L) Cm``, ``omega_y = -r``; the right and
+    left elevons are ``delta_1, delta_2`` and the single rudder is split into two halves
+    ``delta_3, delta_4`` (``f(rud) -> f(delta_3)/2 + f(delta_4)/2``).
+
+Both compile to one :class:`PolynomialTable` of monomials in radians, evaluated by a numba
+kernel that allocates nothing.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+
+from .._config import check_keys, read_toml, require_number
+from ..errors import ConfigError
+
+__all__ = [
+    "AeroSet",
+    "PolynomialTable",
+    "load_aero",
+    "CHANNELS",
+    "VARIABLES",
+    "PAPER_TERMS",
+    "WINGED_CONE_TABLES",
+    "evaluate_terms",
+]
+
+CHANNELS = ("Cx", "Cy", "Cz", "mx", "my", "mz")
+# Variables of the monomials, in this order. Angles and deflections in rad, rates in rad/s.
+VARIABLES = ("Ma", "alpha", "beta", "d1", "d2", "d3", "d4", "wx", "wy", "wz")
+_VAR = {name: i for i, name in enumerate(VARIABLES)}
+MAX_POWER = 8
+_SLOTS = 4
+
+# eq. (3): key -> (channel, {variable: power})
+PAPER_TERMS: dict[str, tuple[str, dict[str, int]]] = {
+    "Cx0": ("Cx", {}),
+    "CxMa": ("Cx", {"Ma": 1}),
+    "CxMa2": ("Cx", {"Ma": 2}),
+    "Cxa": ("Cx", {"alpha": 1}),
+    "Cxa2": ("Cx", {"alpha": 2}),
+    "Cxad1": ("Cx", {"alpha": 1, "d1": 1}),
+    "Cxad2": ("Cx", {"alpha": 1, "d2": 1}),
+    "Cxd3": ("Cx", {"d3": 1}),
+    "Cxd4": ("Cx", {"d4": 1}),
+    "Cy0": ("Cy", {}),
+    "CyMa": ("Cy", {"Ma": 1}),
+    "CyMa2": ("Cy", {"Ma": 2}),
+    "CyMaa": ("Cy", {"Ma": 1, "alpha": 1}),
+    "Cya": ("Cy", {"alpha": 1}),
+    "Cya2": ("Cy", {"alpha": 2}),
+    "Cyd1": ("Cy", {"d1": 1}),
+    "Cyd2": ("Cy", {"d2": 1}),
+    "Cyd3": ("Cy", {"d3": 1}),
+    "Cyd4": ("Cy", {"d4": 1}),
+    "CzMab": ("Cz", {"Ma": 1, "beta": 1}),
+    "Czab": ("Cz", {"alpha": 1, "beta": 1}),
+    "Czb": ("Cz", {"beta": 1}),
+    "Czd1": ("Cz", {"d1": 1}),
+    "Czd2": ("Cz", {"d2": 1}),
+    "Czad3": ("Cz", {"alpha": 1, "d3": 1}),
+    "Czad4": ("Cz", {"alpha": 1, "d4": 1}),
+    "Cmx_Mab": ("mx", {"Ma": 1, "beta": 1}),
+    "Cmx_ab": ("mx", {"alpha": 1, "beta": 1}),
+    "Cmx_b": ("mx", {"beta": 1}),
+    "Cmx_d3": ("mx", {"d3": 1}),
+    "Cmx_d4": ("mx", {"d4": 1}),
+    "Cmy_ab": ("my", {"alpha": 1, "beta": 1}),
+    "Cmy_b": ("my", {"beta": 1}),
+    "Cmy_d1": ("my", {"d1": 1}),
+    "Cmy_d2": ("my", {"d2": 1}),
+    "Cmy_ad3": ("my", {"alpha": 1, "d3": 1}),
+    "Cmy_ad4": ("my", {"alpha": 1, "d4": 1}),
+    "Cmz0": ("mz", {}),
+    "Cmz_Ma": ("mz", {"Ma": 1}),
+    "Cmz_Maa": ("mz", {"Ma": 1, "alpha": 1}),
+    "Cmz_a": ("mz", {"alpha": 1}),
+    "Cmz_Mad1": ("mz", {"Ma": 1, "d1": 1}),
+    "Cmz_Mad2": ("mz", {"Ma": 1, "d2": 1}),
+    "Cmz_ad4": ("mz", {"alpha": 1, "d4": 1}),
+    "Cmz_ad2": ("mz", {"alpha": 1, "d2": 1}),
+}
+
+# winged-cone component -> may its monomials contain D (a deflection)?
+WINGED_CONE_TABLES: dict[str, bool] = {
+    "CLa": False, "CL_e": True,
+    "CDa": False, "CD_e": True, "CD_r": True,
+    "CYb": False, "CY_e": True, "CY_r": True,
+    "Clb": False, "Cl_e": True, "Cl_r": True, "Clr": False, "Clp": False,
+    "Cma": False, "Cm_e": True, "Cm_r": True, "Cmq": False,
+    "Cnb": False, "Cn_e": True, "Cn_r": True, "Cnp": False, "Cnr": False,
+}  # fmt: skip
+
+_MONOMIAL = re.compile(r"([AMD])(\d*)")
+_COMMON_KEYS = {"format", "name", "description", "source", "units", "valid_range"}
+_RANGE_KEYS = {"mach", "alpha_deg", "beta_deg", "deflection_deg"}
+_UNIT_KEYS = {"alpha", "deflection", "beta"}
+
+
+@dataclass(frozen=True)
+class PolynomialTable:
+    """Monomials ``coef * prod(v[var] ** power)`` summed into the six channels.
+
+    Attributes
+    ----------
+    coef : (K,) ndarray
+    channel : (K,) int ndarray, index into :data:`CHANNELS`
+    var, power : (K, 4) int ndarrays, index into :data:`VARIABLES` and exponent per slot
+    """
+
+    coef: np.ndarray
+    channel: np.ndarray
+    var: np.ndarray
+    power: np.ndarray
+
+    @classmethod
+    def from_terms(cls, terms: dict[tuple[int, tuple[tuple[int, int], ...]], float]):
+        keys = sorted(terms)
+        count = len(keys)
+        coef = np.zeros(count)
+        channel = np.zeros(count, dtype=np.int64)
+        var = np.zeros((count, _SLOTS), dtype=np.int64)
+        power = np.zeros((count, _SLOTS), dtype=np.int64)
+        for k, key in enumerate(keys):
+            channel[k], monomial = key
+            coef[k] = terms[key]
+            for slot, (v, p) in enumerate(monomial):
+                var[k, slot], power[k, slot] = v, p
+        for array in (coef, channel, var, power):
+            array.setflags(write=False)
+        return cls(coef, channel, var, power)
+
+    def evaluate(self, variables: np.ndarray) -> np.ndarray:
+        """Coefficients ``[Cx, Cy, Cz, mx, my, mz]`` at ``variables`` (ordered as VARIABLES).
+
+        Works for real and complex input (complex-step differentiation).
+        """
+        v = np.asarray(variables)
+        dtype = np.complex128 if np.iscomplexobj(v) else np.float64
+        v = v.astype(dtype)
+        out = np.zeros(len(CHANNELS), dtype=dtype)
+        pw = np.empty((len(VARIABLES), MAX_POWER + 1), dtype=dtype)
+        evaluate_terms(v, self.coef, self.channel, self.var, self.power, pw, out)
+        return out
+
+
+@numba.njit(cache=True, nogil=True)
+def evaluate_terms(v, coef, channel, var, power, pw, out):  # pragma: no cover - compiled
+    """Sum the monomials into ``out`` (6,), using ``pw`` (NV, MAX_POWER+1) as workspace."""
+    for i in range(v.shape[0]):
+        pw[i, 0] = 1.0
+        for k in range(1, pw.shape[1]):
+            pw[i, k] = pw[i, k - 1] * v[i]
+    for c in range(out.shape[0]):
+        out[c] = 0.0
+    for k in range(coef.shape[0]):
+        term = coef[k] * pw[var[k, 0], power[k, 0]]
+        for s in range(1, var.shape[1]):
+            term *= pw[var[k, s], power[k, s]]
+        out[channel[k]] += term
+
+
+@dataclass(frozen=True)
+class AeroSet:
+    """A validated coefficient set, as loaded from its TOML file.
+
+    Use :meth:`table` to compile it for a flight condition (velocity and reference length).
+    """
+
+    name: str
+    format: str
+    description: str
+    source: dict[str, str]
+    valid_range: dict[str, tuple[float, float]]
+    origin: str
+    data: dict[str, Any] = field(repr=False)
+
+    def table(self, velocity: float, reference_length: float) -> PolynomialTable:
+        """Compile the set into monomials in rad (and rad/s for rates)."""
+        terms: dict[tuple[int, tuple[tuple[int, int], ...]], float] = {}
+        if self.format == "paper":
+            _compile_paper(self.data, terms)
+        else:
+            _compile_winged_cone(self.data, terms, velocity, reference_length)
+        return PolynomialTable.from_terms(terms)
+
+    def check_range(self, mach: float) -> None:
+        low, high = self.valid_range["mach"]
+        if not low <= mach <= high:
+            raise ValueError(
+                f"Mach {mach} is outside the valid range [{low}, {high}] of coefficient set "
+                f"{self.name!r}; choose a Mach number inside it or another set"
+            )
+
+
+def _add(terms, channel: str, coef: float, monomial: dict[str, int]) -> None:
+    items = tuple(sorted((_VAR[v], p) for v, p in monomial.items() if p))
+    if len(items) > _SLOTS:
+        raise ConfigError(f"monomial {monomial} has more than {_SLOTS} variables")
+    key = (CHANNELS.index(channel), items)
+    terms[key] = terms.get(key, 0.0) + coef
+
+
+def _unit_factor(units: dict[str, str], which: str) -> float:
+    return math.degrees(1.0) if units[which] == "deg" else 1.0
+
+
+def _compile_paper(data, terms) -> None:
+    units = data["units"]
+    fa, fd, fb = (_unit_factor(units, k) for k in ("alpha", "deflection", "beta"))
+    factor = {"alpha": fa, "beta": fb, "d1": fd, "d2": fd, "d3": fd, "d4": fd, "Ma": 1.0}
+    for key, value in data["coefficients"].items():
+        channel, monomial = PAPER_TERMS[key]
+        scale = math.prod(factor[v] ** p for v, p in monomial.items())
+        _add(terms, channel, value * scale, monomial)
+
+
+def _parse_monomial(key: str, where: str, allow_d: bool) -> dict[str, int]:
+    if key == "1":
+        return {}
+    parts = _MONOMIAL.findall(key)
+    if "".join(s + p for s, p in parts) != key or not parts:
+        raise ConfigError(
+            f"{where}: key {key!r} is not a monomial of A, M, D such as 'A2M' or '1'"
+        )
+    powers: dict[str, int] = {}
+    for symbol, power in parts:
+        if symbol in powers:
+            raise ConfigError(f"{where}: key {key!r} repeats {symbol}")
+        if symbol == "D" and not allow_d:
+            raise ConfigError(f"{where}: key {key!r} has D, but this component has no deflection")
+        p = int(power) if power else 1
+        if not 1 <= p <= MAX_POWER:
+            raise ConfigError(f"{where}: key {key!r} has a power outside 1..{MAX_POWER}")
+        powers[symbol] = p
+    return powers
+
+
+def _component(data, name: str, surface: str | None, fa: float, fd: float):
+    """Terms of one winged-cone component as (coef in rad units, monomial)."""
+    result = []
+    for key, value in data[name].items():
+        powers = _parse_monomial(key, f"[{name}]", WINGED_CONE_TABLES[name])
+        monomial: dict[str, int] = {}
+        scale = value
+        if "A" in powers:
+            monomial["alpha"] = powers["A"]
+            scale *= fa ** powers["A"]
+        if "M" in powers:
+            monomial["Ma"] = powers["M"]
+        if "D" in powers:
+            monomial[surface] = powers["D"]
+            scale *= fd ** powers["D"]
+        result.append((scale, monomial))
+    return result
+
+
+def _compile_winged_cone(data, terms, velocity: float, reference_length: float) -> None:
+    units = data["units"]
+    fa, fd, fb = (_unit_factor(units, k) for k in ("alpha", "deflection", "beta"))
+    mapping = data["mapping"]
+    span, chord = mapping["span"], mapping["chord"]
+    lateral = span / reference_length
+    longitudinal = chord / reference_length
+    damping = mapping.get("rate_damping", True)
+    p_hat = span / (2.0 * velocity)  # p b / 2V with p = omega_x
+    r_hat = -span / (2.0 * velocity)  # r b / 2V with r = -omega_y
+    q_hat = chord / (2.0 * velocity)  # q c / 2V with q = omega_z
+
+    def put(channel, scale, name, surface=None, extra=None):
+        for coef, monomial in _component(data, name, surface, fa, fd):
+            if extra is not None:
+                variable, factor = extra
+                monomial = {**monomial, variable: 1}
+                coef = coef * factor
+            _add(terms, channel, scale * coef, monomial)
+
+    def surfaces(channel, scale, elevon, rudder, antisymmetric):
+        put(channel, scale, elevon, "d1")
+        put(channel, -scale if antisymmetric else scale, elevon, "d2")
+        if rudder is not None:
+            put(channel, 0.5 * scale, rudder, "d3")
+            put(channel, 0.5 * scale, rudder, "d4")
+
+    # Cx = CD, Cy = CL (paper y is up), Cz = CY (paper z is right)
+    put("Cx", 1.0, "CDa")
+    surfaces("Cx", 1.0, "CD_e", "CD_r", False)
+    put("Cy", 1.0, "CLa")
+    surfaces("Cy", 1.0, "CL_e", None, False)
+    put("Cz", 1.0, "CYb", extra=("beta", fb))
+    surfaces("Cz", 1.0, "CY_e", "CY_r", True)
+    # mx = (b/L) Cl
+    put("mx", lateral, "Clb", extra=("beta", fb))
+    surfaces("mx", lateral, "Cl_e", "Cl_r", True)
+    # my = -(b/L) Cn (paper y axis is up, US z axis is down)
+    put("my", -lateral, "Cnb", extra=("beta", fb))
+    surfaces("my", -lateral, "Cn_e", "Cn_r", True)
+    # mz = (c/L) Cm
+    put("mz", longitudinal, "Cma")
+    surfaces("mz", longitudinal, "Cm_e", "Cm_r", False)
+    if damping:
+        put("mx", lateral, "Clp", extra=("wx", p_hat))
+        put("mx", lateral, "Clr", extra=("wy", r_hat))
+        put("my", -lateral, "Cnp", extra=("wx", p_hat))
+        put("my", -lateral, "Cnr", extra=("wy", r_hat))
+        put("mz", longitudinal, "Cmq", extra=("wz", q_hat))
+
+
+def _validate(data: dict[str, Any], where: str) -> None:
+    fmt = data.get("format")
+    if fmt not in ("paper", "winged-cone"):
+        raise ConfigError(f"{where}: key 'format' must be 'paper' or 'winged-cone', got {fmt!r}")
+    if fmt == "paper":
+        check_keys(data, where, {"format", "name", "source", "units", "valid_range",
+                                 "coefficients"}, {"description"})
+        coefficients = data["coefficients"]
+        check_keys(coefficients, f"{where} [coefficients]", set(PAPER_TERMS))
+        for key, value in coefficients.items():
+            require_number(value, f"{where} [coefficients] {key}")
+    else:
+        tables = set(WINGED_CONE_TABLES)
+        check_keys(data, where, {"format", "name", "source", "units", "valid_range", "mapping"}
+                   | tables, {"description"})
+        check_keys(data["mapping"], f"{where} [mapping]", {"span", "chord"}, {"rate_damping"})
+        for key in ("span", "chord"):
+            require_number(data["mapping"][key], f"{where} [mapping] {key}", positive=True)
+        if not isinstance(data["mapping"].get("rate_damping", True), bool):
+            raise ConfigError(f"{where} [mapping] rate_damping: expected true or false")
+        for name in tables:
+            if not isinstance(data[name], dict) or not data[name]:
+                raise ConfigError(f"{where}: [{name}] must be a non-empty table of monomials")
+            for key, value in data[name].items():
+                _parse_monomial(key, f"{where} [{name}]", WINGED_CONE_TABLES[name])
+                require_number(value, f"{where} [{name}] {key}")
+    if not isinstance(data["source"], dict) or not data["source"]:
+        raise ConfigError(f"{where}: [source] must record where the numbers come from")
+    check_keys(data["units"], f"{where} [units]", _UNIT_KEYS)
+    for key, unit in data["units"].items():
+        if unit not in ("rad", "deg"):
+            raise ConfigError(f"{where} [units] {key}: expected 'rad' or 'deg', got {unit!r}")
+    check_keys(data["valid_range"], f"{where} [valid_range]", _RANGE_KEYS)
+    for key, pair in data["valid_range"].items():
+        ok = isinstance(pair, list) and len(pair) == 2
+        low, high = (require_number(v, f"{where} [valid_range] {key}") for v in pair) if ok else (0, 0)
+        if not ok or low >= high:
+            raise ConfigError(f"{where} [valid_range] {key}: expected [low, high] with low < high")
+
+
+def load_aero(name_or_path: str | Path = "winged-cone") -> AeroSet:
+    """Load and validate a coefficient set: a shipped name or a path to a TOML file.
+
+    Shipped sets: ``"winged-cone"`` (NASA winged-cone database mapped to the paper's axes)
+    and ``"paper-lsq"`` (least-squares fit onto the exact terms of eq. (3)).
+
+    Raises
+    ------
+    ConfigError
+        On an unknown or missing key, a non-finite number, or a malformed monomial; the
+        message names the key.
+    """
+    data, origin = read_toml(name_or_path, "aero")
+    _validate(data, origin)
+    valid_range = {k: (float(a), float(b)) for k, (a, b) in data["valid_range"].items()}
+    return AeroSet(
+        name=str(data["name"]),
+        format=data["format"],
+        description=str(data.get("description", "")),
+        source={k: str(v) for k, v in data["source"].items()},
+        valid_range=valid_range,
+        origin=origin,
+        data=data,
+    )
