@@ -22,3 +22,15 @@ def linear(model, trim_point):
 @pytest.fixture
 def rng():
     return np.random.default_rng(20221003)
+
+
+@pytest.fixture(scope="session")
+def loop():
+    from smofdi.pipeline import closed_loop
+
+    return closed_loop()
+
+
+@pytest.fixture(scope="session")
+def simulator(loop):
+    return loop.simulator()

@@ -47,7 +47,8 @@ CHANNELS = ("Cx", "Cy", "Cz", "mx", "my", "mz")
 # Variables of the monomials, in this order. Angles and deflections in rad, rates in rad/s.
 VARIABLES = ("Ma", "alpha", "beta", "d1", "d2", "d3", "d4", "wx", "wy", "wz")
 _VAR = {name: i for i, name in enumerate(VARIABLES)}
-MAX_POWER = 8
+MAX_POWER = 7
+_WIDTH = MAX_POWER + 1  # a compile-time constant of the kernel
 _SLOTS = 4
 
 # eq. (3): key -> (channel, {variable: power})
@@ -124,12 +125,19 @@ class PolynomialTable:
     coef : (K,) ndarray
     channel : (K,) int ndarray, index into :data:`CHANNELS`
     var, power : (K, 4) int ndarrays, index into :data:`VARIABLES` and exponent per slot
+    poly, group_channel, group_index : the same polynomials grouped for the compiled kernel:
+        one row per (channel, monomial without alpha), with the coefficients of
+        ``alpha**0 .. alpha**MAX_POWER`` in ``poly`` (G, MAX_POWER+1) and the flat indices
+        ``var * (MAX_POWER+1) + power`` of the other factors in ``group_index`` (G, 3)
     """
 
     coef: np.ndarray
     channel: np.ndarray
     var: np.ndarray
     power: np.ndarray
+    poly: np.ndarray
+    group_channel: np.ndarray
+    group_index: np.ndarray
 
     @classmethod
     def from_terms(cls, terms: dict[tuple[int, tuple[tuple[int, int], ...]], float]):
@@ -139,14 +147,49 @@ class PolynomialTable:
         channel = np.zeros(count, dtype=np.int64)
         var = np.zeros((count, _SLOTS), dtype=np.int64)
         power = np.zeros((count, _SLOTS), dtype=np.int64)
+        groups: dict[tuple[int, tuple[tuple[int, int], ...]], np.ndarray] = {}
+        alpha = _VAR["alpha"]
         for k, key in enumerate(keys):
             channel[k], monomial = key
             coef[k] = terms[key]
             for slot, (v, p) in enumerate(monomial):
                 var[k, slot], power[k, slot] = v, p
-        for array in (coef, channel, var, power):
+            rest = tuple((v, p) for v, p in monomial if v != alpha)
+            if len(rest) > _SLOTS - 1:
+                raise ConfigError(f"monomial {monomial} has more than {_SLOTS - 1} factors "
+                                  f"besides alpha")
+            row = groups.setdefault((channel[k], rest), np.zeros(MAX_POWER + 1))
+            row[dict(monomial).get(alpha, 0)] += coef[k]
+        ordered = sorted(groups)
+        poly = np.array([groups[g] for g in ordered]).reshape(-1, MAX_POWER + 1)
+        group_channel = np.array([g[0] for g in ordered], dtype=np.int64)
+        group_index = np.zeros((len(ordered), _SLOTS - 1), dtype=np.int64)  # 0 -> v[0]**0 = 1
+        for g, (_, rest) in enumerate(ordered):
+            for slot, (v, p) in enumerate(rest):
+                group_index[g, slot] = v * (MAX_POWER + 1) + p
+        arrays = (coef, channel, var, power, poly, group_channel, group_index)
+        for array in arrays:
             array.setflags(write=False)
-        return cls(coef, channel, var, power)
+        return cls(*arrays)
+
+    def at_mach(self, mach: float) -> PolynomialTable:
+        """The same polynomials with the Mach number fixed: its powers folded into the
+        coefficients and equal monomials merged (fewer terms for the simulation)."""
+        terms: dict[tuple[int, tuple[tuple[int, int], ...]], float] = {}
+        mach_index = _VAR["Ma"]
+        for k in range(self.coef.size):
+            factor = self.coef[k]
+            monomial = []
+            for v, p in zip(self.var[k], self.power[k], strict=True):
+                if p == 0:
+                    continue
+                if v == mach_index:
+                    factor *= mach**p
+                else:
+                    monomial.append((int(v), int(p)))
+            key = (int(self.channel[k]), tuple(sorted(monomial)))
+            terms[key] = terms.get(key, 0.0) + factor
+        return PolynomialTable.from_terms(terms)
 
     def evaluate(self, variables: np.ndarray) -> np.ndarray:
         """Coefficients ``[Cx, Cy, Cz, mx, my, mz]`` at ``variables`` (ordered as VARIABLES).
@@ -157,25 +200,28 @@ class PolynomialTable:
         dtype = np.complex128 if np.iscomplexobj(v) else np.float64
         v = v.astype(dtype)
         out = np.zeros(len(CHANNELS), dtype=dtype)
-        pw = np.empty((len(VARIABLES), MAX_POWER + 1), dtype=dtype)
-        evaluate_terms(v, self.coef, self.channel, self.var, self.power, pw, out)
+        pw = np.empty(len(VARIABLES) * (MAX_POWER + 1), dtype=dtype)
+        evaluate_terms(v, self.poly, self.group_channel, self.group_index, pw, out)
         return out
 
 
-@numba.njit(cache=True, nogil=True)
-def evaluate_terms(v, coef, channel, var, power, pw, out):  # pragma: no cover - compiled
-    """Sum the monomials into ``out`` (6,), using ``pw`` (NV, MAX_POWER+1) as workspace."""
+@numba.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def evaluate_terms(v, poly, group_channel, group_index, pw, out):  # pragma: no cover
+    """Sum the grouped polynomials into ``out`` (6,); ``pw`` (NV*(MAX_POWER+1),) is a
+    workspace of powers, ``pw[i*(MAX_POWER+1) + k] = v[i]**k``."""
     for i in range(v.shape[0]):
-        pw[i, 0] = 1.0
-        for k in range(1, pw.shape[1]):
-            pw[i, k] = pw[i, k - 1] * v[i]
+        base = i * _WIDTH
+        pw[base] = 1.0
+        for k in range(1, _WIDTH):
+            pw[base + k] = pw[base + k - 1] * v[i]
     for c in range(out.shape[0]):
         out[c] = 0.0
-    for k in range(coef.shape[0]):
-        term = coef[k] * pw[var[k, 0], power[k, 0]]
-        for s in range(1, var.shape[1]):
-            term *= pw[var[k, s], power[k, s]]
-        out[channel[k]] += term
+    for g in range(poly.shape[0]):
+        acc = poly[g, 0]
+        for k in range(1, _WIDTH):
+            acc += poly[g, k] * pw[_WIDTH + k]  # row 1 of the power table: alpha**k
+        out[group_channel[g]] += (acc * pw[group_index[g, 0]] * pw[group_index[g, 1]]
+                                  * pw[group_index[g, 2]])
 
 
 @dataclass(frozen=True)

@@ -72,12 +72,13 @@ class FlightCondition:
     atmosphere: str
 
 
-@numba.njit(cache=True, nogil=True)
-def hsv_rhs(x, u, params, coef, channel, var, power, v, pw, c, out):  # pragma: no cover
+@numba.njit(cache=True, nogil=True, inline="always")
+def hsv_rhs(x, u, params, poly, group_channel, group_index, v, pw, c, out):  # pragma: no cover
     """Compiled eq. (1)-(2): write xdot into ``out`` (6,).
 
-    ``v`` (10,), ``pw`` (10, MAX_POWER+1) and ``c`` (6,) are workspaces of the same dtype as
-    ``x``; nothing is allocated.
+    ``poly, group_channel, group_index`` are a :class:`PolynomialTable`'s grouped arrays;
+    ``v`` (10,), ``pw`` (10*(MAX_POWER+1),) and ``c`` (6,) are workspaces of the same dtype
+    as ``x``; nothing is allocated.
     """
     wx, wy, wz, alpha, beta, gamma = x[0], x[1], x[2], x[3], x[4], x[5]
     v[0] = params[P_MACH]
@@ -90,7 +91,7 @@ def hsv_rhs(x, u, params, coef, channel, var, power, v, pw, c, out):  # pragma: 
     v[7] = wx
     v[8] = wy
     v[9] = wz
-    evaluate_terms(v, coef, channel, var, power, pw, c)  # eq. (3)
+    evaluate_terms(v, poly, group_channel, group_index, pw, c)  # eq. (3)
     mass = params[P_MASS]
     jxx, jyy, jzz = params[P_JXX], params[P_JYY], params[P_JZZ]
     velocity = params[P_V]
@@ -126,8 +127,9 @@ class HSVModel:
     aero : AeroSet
     condition : FlightCondition
     euler_terms : str  ``"paper"`` (eq. (1) as printed) or ``"standard"``
-    table : PolynomialTable  the coefficient set compiled for this condition
+    table : PolynomialTable  the coefficient set compiled for this condition (Mach free)
     params : (10,) ndarray  parameter vector of :func:`hsv_rhs`
+    flight_table : PolynomialTable  ``table`` at the cruise Mach number (used by the dynamics)
     """
 
     vehicle: Vehicle
@@ -136,6 +138,7 @@ class HSVModel:
     euler_terms: str
     table: PolynomialTable = field(repr=False)
     params: np.ndarray = field(repr=False)
+    flight_table: PolynomialTable = field(repr=False)
 
     state_names = STATE_NAMES
     input_names = INPUT_NAMES
@@ -202,7 +205,7 @@ class HSVModel:
         params[P_MACH] = mach
         params[P_GYRO] = 1.0 if euler_terms == "paper" else -1.0
         params.setflags(write=False)
-        return cls(vehicle, aero, condition, euler_terms, table, params)
+        return cls(vehicle, aero, condition, euler_terms, table, params, table.at_mach(mach))
 
     @classmethod
     def default(cls, **overrides) -> HSVModel:
@@ -233,7 +236,7 @@ class HSVModel:
         """Scratch arrays ``(v, pw, c, out)`` for :func:`hsv_rhs`."""
         return (
             np.empty(len(VARIABLES), dtype=dtype),
-            np.empty((len(VARIABLES), MAX_POWER + 1), dtype=dtype),
+            np.empty(len(VARIABLES) * (MAX_POWER + 1), dtype=dtype),
             np.empty(6, dtype=dtype),
             np.empty(N_STATES, dtype=dtype),
         )
@@ -242,9 +245,9 @@ class HSVModel:
         """Unchecked right-hand side; accepts complex arrays (complex-step derivatives)."""
         dtype = np.complex128 if (np.iscomplexobj(x) or np.iscomplexobj(u)) else np.float64
         v, pw, c, out = self.workspace(dtype)
-        t = self.table
-        hsv_rhs(x.astype(dtype), u.astype(dtype), self.params, t.coef, t.channel, t.var,
-                t.power, v, pw, c, out)
+        t = self.flight_table
+        hsv_rhs(x.astype(dtype), u.astype(dtype), self.params, t.poly, t.group_channel,
+                t.group_index, v, pw, c, out)
         return out
 
     def dynamics(self, t: float, x, u) -> np.ndarray:

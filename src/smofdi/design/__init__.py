@@ -1,0 +1,1 @@
+"""Design: LQR state feedback and the sliding mode observer (LMIs, gains)."""

@@ -1,0 +1,88 @@
+"""Figures: states against estimates, inputs, residuals. One style for every figure."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["plot_states", "plot_inputs", "style", "STATE_LABELS", "INPUT_LABELS"]
+
+STATE_LABELS = (
+    (r"$\omega_x$", "deg/s"), (r"$\omega_y$", "deg/s"), (r"$\omega_z$", "deg/s"),
+    (r"$\alpha$", "deg"), (r"$\beta$", "deg"), (r"$\gamma_v$", "deg"),
+)
+INPUT_LABELS = (r"$\delta_1$ right flap", r"$\delta_2$ left flap", r"$\delta_3$ right rudder",
+                r"$\delta_4$ left rudder")
+_ESTIMATE_STYLES = ("--", ":", "-.", (0, (5, 1)))
+
+
+def style():
+    """The project's matplotlib settings (readable at a glance, same across figures)."""
+    import matplotlib
+
+    matplotlib.rcParams.update({
+        "figure.dpi": 110, "savefig.dpi": 130, "axes.grid": True, "grid.alpha": 0.3,
+        "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 8,
+        "xtick.labelsize": 8, "ytick.labelsize": 8, "lines.linewidth": 1.3,
+    })
+
+
+def _axes(ax, count, title=None):
+    import matplotlib.pyplot as plt
+
+    if ax is not None:
+        axes = np.ravel(ax)
+        if axes.size < count:
+            raise ValueError(f"ax must hold at least {count} axes, got {axes.size}")
+        return axes[0].figure, axes
+    style()
+    rows = math.ceil(count / 2)
+    fig, axes = plt.subplots(rows, 2, figsize=(10, 2.3 * rows + 0.6), sharex=True,
+                             squeeze=False)
+    if title:
+        fig.suptitle(title)
+    return fig, np.ravel(axes)
+
+
+def _shade_faults(axis, result):
+    scenario = result.scenario
+    for fault in getattr(scenario, "faults", ()):
+        end = min(fault.end, result.t[-1]) if result.t.size else fault.end
+        axis.axvspan(fault.start, end, color="tab:red", alpha=0.08, lw=0)
+
+
+def plot_states(result, ax=None, title=None, detection_time=None):
+    """Six panels: each state's deviation from trim against every observer's estimate."""
+    fig, axes = _axes(ax, 6, title)
+    deviation = np.degrees(result.x_deviation)
+    for j, axis in enumerate(axes[:6]):
+        label, unit = STATE_LABELS[j]
+        axis.plot(result.t, deviation[:, j], color="black", label="true")
+        for k, (name, obs) in enumerate(result.observers.items()):
+            axis.plot(result.t, np.degrees(obs.xhat[:, j]), linestyle=_ESTIMATE_STYLES[k % 4],
+                      label=f"{name} estimate")
+        _shade_faults(axis, result)
+        if detection_time is not None:
+            axis.axvline(detection_time, color="tab:red", linestyle="--", lw=1,
+                         label=f"alarm {detection_time:.3f} s")
+        axis.set_ylabel(f"{label} [{unit}]")
+    for axis in axes[4:6]:
+        axis.set_xlabel("time [s]")
+    axes[0].legend(loc="best")
+    return axes
+
+
+def plot_inputs(result, ax=None, title=None):
+    """Four panels: command ``u_c`` and applied deflection ``u`` (deviations, deg)."""
+    fig, axes = _axes(ax, 4, title)
+    for i, axis in enumerate(axes[:4]):
+        axis.plot(result.t, np.degrees(result.u_c[:, i]), color="tab:blue", label="command $u_c$")
+        axis.plot(result.t, np.degrees(result.u[:, i]), color="black", linestyle="--",
+                  label="applied $u$")
+        _shade_faults(axis, result)
+        axis.set_ylabel(f"{INPUT_LABELS[i]} [deg]")
+    for axis in axes[2:4]:
+        axis.set_xlabel("time [s]")
+    axes[0].legend(loc="best")
+    return axes

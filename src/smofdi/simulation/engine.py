@@ -1,0 +1,345 @@
+"""The closed-loop simulation engine: checked entry points around the compiled kernel.
+
+``Simulator`` couples the nonlinear plant, the LQR law ``u_c = -K (x - x_trim)``, the faults
+of eq. (5), the uncertainty ``D eta`` and any number of observers. ``run`` integrates with
+fixed-step RK4 (steps land on every fault and manoeuvre time); ``run_batch`` runs many
+scenarios on several cores (the kernel releases the GIL); ``run_reference`` integrates the
+same closed loop with scipy's ``solve_ivp`` at tight tolerance, assembled in plain Python from
+the public model and fault objects, for checking.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .._validation import as_matrix
+from ..faults import ActuatorLimits, fault_arrays
+from ..models.hsv import N_INPUTS, N_STATES, HSVModel
+from ..models.linearize import PAPER_C, PAPER_D
+from ..models.trim import TrimPoint
+from ..observers.base import Observer, ObserverForm
+from .kernel import STATUS_DIVERGED, run_kernel
+from .results import ObserverResult, SimulationResult, Status
+from .scenario import Scenario
+
+__all__ = ["Simulator", "DEFAULT_BOUND"]
+
+#: A run has diverged when a deviation from trim exceeds this: rates 5 rad/s, angles 60 deg.
+DEFAULT_BOUND = np.array([5.0, 5.0, 5.0] + [math.radians(60.0)] * 3)
+
+
+@dataclass(frozen=True)
+class Simulator:
+    """Plant + LQR + faults + uncertainty (+ noise) + observers.
+
+    Attributes
+    ----------
+    model : HSVModel
+    trim : TrimPoint
+    K : (4, 6) ndarray  LQR gain on the deviation from trim
+    C : (p, 6) ndarray  measurement matrix (default the paper's [I4 0])
+    D : (6, h) ndarray  uncertainty distribution (default the paper's 0.1 e4)
+    observers : tuple of Observer
+    limits : ActuatorLimits
+    bound : (6,) ndarray  divergence bound on the deviation from trim
+    """
+
+    model: HSVModel
+    trim: TrimPoint
+    K: np.ndarray
+    C: np.ndarray = field(default_factory=lambda: PAPER_C.copy())
+    D: np.ndarray = field(default_factory=lambda: PAPER_D.copy())
+    observers: tuple = ()
+    limits: ActuatorLimits = field(default_factory=ActuatorLimits)
+    bound: np.ndarray = field(default_factory=lambda: DEFAULT_BOUND.copy())
+
+    def __post_init__(self):
+        object.__setattr__(self, "K", as_matrix("K", self.K, (N_INPUTS, N_STATES)))
+        object.__setattr__(self, "C", as_matrix("C", self.C, (None, N_STATES)))
+        object.__setattr__(self, "D", as_matrix("D", self.D, (N_STATES, None)))
+        object.__setattr__(self, "observers", tuple(self.observers))
+        forms = []
+        for observer in self.observers:
+            if not isinstance(observer, Observer):
+                raise ValueError(f"{observer!r} is not an observer: it needs a name and "
+                                 f"observer_form()")
+            form = observer.observer_form()
+            self._check_form(form)
+            forms.append(form)
+        names = [f.name for f in forms]
+        if len(set(names)) != len(names):
+            raise ValueError(f"observer names must be unique, got {names}")
+        object.__setattr__(self, "_forms", tuple(forms))
+        object.__setattr__(self, "_packed", self._pack())
+
+    # ------------------------------------------------------------------ packing
+    def _check_form(self, form: ObserverForm) -> None:
+        p = self.C.shape[0]
+        nz = form.nz
+        expected = {"F": (nz, nz), "Bu": (nz, N_INPUTS), "Ky": (nz, p), "Gn": (nz, p),
+                    "Hz": (N_STATES, nz), "Hy": (N_STATES, p), "C": (p, N_STATES), "P2": (p, p)}
+        for name, shape in expected.items():
+            value = getattr(form, name)
+            if value.shape != shape:
+                raise ValueError(f"observer {form.name!r}: {name} must have shape {shape}, got "
+                                 f"{value.shape}")
+
+    def _pack(self):
+        t = self.model.flight_table
+        forms = self._forms
+        p = self.C.shape[0]
+        no = len(forms)
+        nz = max([f.nz for f in forms], default=1)
+        F = np.zeros((no, nz, nz))
+        Bu = np.zeros((no, nz, N_INPUTS))
+        Ky, Gn = np.zeros((no, nz, p)), np.zeros((no, nz, p))
+        Hz, Hy = np.zeros((no, N_STATES, nz)), np.zeros((no, N_STATES, p))
+        Co, P2 = np.zeros((no, p, N_STATES)), np.zeros((no, p, p))
+        for o, f in enumerate(forms):
+            k = f.nz
+            F[o, :k, :k], Bu[o, :k], Ky[o, :k], Gn[o, :k] = f.F, f.Bu, f.Ky, f.Gn
+            Hz[o, :, :k], Hy[o], Co[o], P2[o] = f.Hz, f.Hy, f.C, f.P2
+        rho = np.array([f.rho for f in forms], dtype=float)
+        sigma = np.array([max(f.sigma, 1e-300) for f in forms], dtype=float)
+        onz = np.array([f.nz for f in forms], dtype=np.int64)
+        return {
+            "plant_static": (self.model.params, t.poly, t.group_channel, t.group_index,
+                             np.asarray(self.trim.x, float), np.asarray(self.trim.u, float),
+                             self.D),
+            "obs": (F, Bu, Ky, Gn, Hz, Hy, Co, P2, rho, sigma, onz),
+        }
+
+    def _arrays(self, scenario: Scenario):
+        h = self.D.shape[1]
+        unc = scenario.uncertainty
+        if len(unc.amplitude) != h:
+            raise ValueError(f"scenario uncertainty has {len(unc.amplitude)} channels but D has "
+                             f"{h} columns")
+        plant = self._packed["plant_static"] + (
+            np.array(unc.amplitude), np.array(unc.frequency), np.array(unc.phase))
+        fa = fault_arrays(scenario.faults)
+        lim = self.limits
+        faults = (fa["kind"], fa["actuator"], fa["start"], fa["end"], fa["p1"], fa["p2"],
+                  float(lim.position), float(lim.rate), float(lim.time_constant))
+        ctrl = (self.K, self.C) + scenario.maneuver.arrays()
+        return plant, faults, ctrl
+
+    def _noise(self, scenario: Scenario, steps: int) -> np.ndarray:
+        p = self.C.shape[0]
+        if scenario.noise_std is None:
+            return np.zeros((max(steps, 1), p))
+        std = np.asarray(scenario.noise_std, dtype=float)
+        if std.size != p:
+            raise ValueError(f"noise_std needs {p} entries (one per output), got {std.size}")
+        rng = np.random.default_rng(scenario.seed)
+        return rng.standard_normal((max(steps, 1), p)) * std
+
+    def initial_state(self, scenario: Scenario) -> np.ndarray:
+        x0 = np.asarray(self.trim.x, float) + np.asarray(scenario.initial_state)
+        parts = [x0]
+        if self.limits.time_constant > 0:
+            parts.append(np.zeros(N_INPUTS))
+        parts += [np.zeros(f.nz) for f in self._forms]
+        return np.concatenate(parts)
+
+    # ------------------------------------------------------------------ running
+    def run(self, scenario: Scenario) -> SimulationResult:
+        """Integrate one scenario with fixed-step RK4 in the compiled kernel."""
+        t_grid = scenario.time_grid()
+        steps = t_grid.size - 1
+        every = int(scenario.record_every)
+        count = steps // every + 2
+        no = len(self._forms)
+        p = self.C.shape[0]
+        out_t = np.empty(count)
+        out_x = np.empty((count, N_STATES))
+        out_uc, out_u = np.empty((count, N_INPUTS)), np.empty((count, N_INPUTS))
+        out_y = np.empty((count, p))
+        out_xhat = np.empty((count, no, N_STATES))
+        out_nu, out_ey = np.empty((count, no, p)), np.empty((count, no, p))
+        plant, faults, ctrl = self._arrays(scenario)
+        status, recorded, t_end = run_kernel(
+            t_grid, self.initial_state(scenario), self._noise(scenario, steps), plant, faults,
+            ctrl, self._packed["obs"], self.bound, every, out_t, out_x, out_uc, out_u, out_y,
+            out_xhat, out_nu, out_ey)
+        r = slice(0, recorded)
+        return self._result(scenario, out_t[r], out_x[r], out_y[r], out_uc[r], out_u[r],
+                            out_xhat[r], out_nu[r], out_ey[r], status, t_end)
+
+    def _result(self, scenario, t, x, y, uc, u, xhat, nu, ey, status, t_end):
+        observers = {}
+        for o, form in enumerate(self._forms):
+            estimate = nu[:, o] @ form.W.T if form.W is not None else None
+            observers[form.name] = ObserverResult(form.name, xhat[:, o], ey[:, o], nu[:, o],
+                                                  estimate)
+        active = np.column_stack([(t >= f.start) & (t < f.end) for f in scenario.faults]) \
+            if scenario.faults else np.zeros((t.size, 0), dtype=bool)
+        if status == STATUS_DIVERGED:
+            state, message = Status.DIVERGED, (
+                f"state left the bound (non-finite or a deviation beyond {self.bound.tolist()}) "
+                f"at t = {t_end:.4g} s")
+        else:
+            state, message = Status.COMPLETED, ""
+        return SimulationResult(t, x, np.asarray(self.trim.x, float), y, uc, u, active,
+                                observers, state, message, float(t_end), scenario)
+
+    def run_batch(self, scenarios: Iterable[Scenario], workers: int | None = None
+                  ) -> list[SimulationResult]:
+        """Run many scenarios on ``workers`` threads (default: all cores).
+
+        A run that raises is returned with status ``failed`` and the reason; the others
+        complete.
+        """
+        scenarios = list(scenarios)
+        workers = workers or os.cpu_count() or 1
+
+        def safe(scenario):
+            try:
+                return self.run(scenario)
+            except Exception as exc:  # a failing run is data, not a crash of the batch
+                return self.failed(scenario, exc)
+
+        if workers == 1:
+            return [safe(s) for s in scenarios]
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            return list(pool.map(safe, scenarios))
+
+    def failed(self, scenario: Scenario, exc: BaseException) -> SimulationResult:
+        empty = np.zeros((0, N_STATES))
+        p = self.C.shape[0]
+        return SimulationResult(
+            np.zeros(0), empty, np.asarray(self.trim.x, float), np.zeros((0, p)),
+            np.zeros((0, N_INPUTS)), np.zeros((0, N_INPUTS)), np.zeros((0, 0), dtype=bool), {},
+            Status.FAILED, f"{type(exc).__name__}: {exc}", 0.0, scenario)
+
+    # ------------------------------------------------------------------ reference mode
+    def run_reference(self, scenario: Scenario, method: str = "Radau", rtol: float = 1e-10,
+                      atol: float = 1e-12, times: Sequence[float] | None = None
+                      ) -> SimulationResult:
+        """The same closed loop by ``scipy.integrate.solve_ivp`` at tight tolerance.
+
+        Built independently of the kernel: the plant is :meth:`HSVModel.dynamics`, the faults
+        act through their own ``effect`` methods, the integration restarts at every
+        breakpoint. Signals are reported at ``times`` (default: the engine's recorded grid).
+        """
+        model: HSVModel = self.model
+        x_trim, u_trim = np.asarray(self.trim.x, float), np.asarray(self.trim.u, float)
+        grid = scenario.time_grid()
+        noise = self._noise(scenario, grid.size - 1)
+        times = grid[::scenario.record_every] if times is None else np.asarray(times, float)
+        if times[-1] != grid[-1] and times is not None and times.size and times[-1] < grid[-1]:
+            times = np.append(times, grid[-1])
+        lim = self.limits
+        unc = scenario.uncertainty
+        comps = scenario.maneuver.components
+        forms = self._forms
+        n_act = N_INPUTS if lim.time_constant > 0 else 0
+
+        def reference_state(t):
+            xref = np.zeros(N_STATES)
+            for c in comps:
+                dt = t - c.start
+                if dt < 0:
+                    continue
+                j = model.state_names.index(c.state)
+                if c.kind == "doublet":
+                    xref[j] += c.amplitude if dt < c.width else (-c.amplitude if dt < 2 * c.width
+                                                                 else 0.0)
+                else:
+                    xref[j] += c.amplitude * math.sin(2 * math.pi * c.frequency * dt)
+            return xref
+
+        def signals(t, tm, s):
+            x = s[:N_STATES]
+            xt = x - x_trim
+            uc = -self.K @ (xt - reference_state(t))
+            position = s[N_STATES:N_STATES + n_act] if n_act else uc
+            lam, f = np.ones(N_INPUTS), np.zeros(N_INPUTS)
+            for fault in scenario.faults:
+                if fault.active(tm):
+                    i = fault.actuator - 1
+                    lam[i], f[i] = fault.apply(lam[i], f[i], t, u_trim[i], lim.position)
+            u_abs = np.clip(u_trim + lam * position + f, -lim.position, lim.position)
+            k = min(np.searchsorted(grid, tm, side="right") - 1, noise.shape[0] - 1)
+            y = self.C @ xt + noise[k]
+            return xt, uc, u_abs, y
+
+        def rhs(t, s, tm):
+            xt, uc, u_abs, y = signals(t, tm, s)
+            eta = np.array(unc.amplitude) * np.sin(np.array(unc.frequency) * t
+                                                   + np.array(unc.phase))
+            parts = [model.dynamics(t, s[:N_STATES], u_abs) + self.D @ eta]
+            if n_act:
+                a = s[N_STATES:N_STATES + n_act]
+                parts.append(np.clip((uc - a) / lim.time_constant, -lim.rate, lim.rate))
+            offset = N_STATES + n_act
+            for form in forms:
+                z = s[offset:offset + form.nz]
+                parts.append(_observer_derivative(form, z, uc, y))
+                offset += form.nz
+            return np.concatenate(parts)
+
+        # Integration pieces: between breakpoints, and between noise samples when there is
+        # noise (it is held constant over each engine step).
+        cuts = grid if scenario.noise_std is not None else scenario.breakpoints()
+        s = self.initial_state(scenario)
+        pieces_t, pieces_s = [], []
+        status, t_end = Status.COMPLETED, float(grid[-1])
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+            tm = 0.5 * (a + b)
+            inside = times[(times >= a) & (times < b)] if b < grid[-1] else \
+                times[(times >= a) & (times <= b)]
+            solution = solve_ivp(rhs, (a, b), s, method=method, rtol=rtol, atol=atol,
+                                 dense_output=True, args=(tm,))
+            if solution.status < 0 or not np.all(np.isfinite(solution.y[:, -1])):
+                status, t_end = Status.DIVERGED, float(solution.t[-1])
+                break
+            if inside.size:
+                pieces_t.append(inside)
+                pieces_s.append(solution.sol(inside).T)
+            s = solution.y[:, -1]
+            if np.any(np.abs(s[:N_STATES] - x_trim) > self.bound):
+                status, t_end = Status.DIVERGED, float(b)
+                break
+        t = np.concatenate(pieces_t) if pieces_t else np.zeros(0)
+        S = np.concatenate(pieces_s) if pieces_s else np.zeros((0, s.size))
+        rows = [signals(ti, _midpoint(grid, ti), si) for ti, si in zip(t, S, strict=True)]
+        uc = np.array([r[1] for r in rows]).reshape(-1, N_INPUTS)
+        u = np.array([r[2] - u_trim for r in rows]).reshape(-1, N_INPUTS)
+        y = np.array([r[3] for r in rows]).reshape(-1, self.C.shape[0])
+        no, p = len(forms), self.C.shape[0]
+        xhat, nu, ey = np.zeros((t.size, no, N_STATES)), np.zeros((t.size, no, p)), \
+            np.zeros((t.size, no, p))
+        offset = N_STATES + n_act
+        for o, form in enumerate(forms):
+            for k in range(t.size):
+                z = S[k, offset:offset + form.nz]
+                xhat[k, o], ey[k, o], nu[k, o] = _observer_outputs(form, z, y[k])
+            offset += form.nz
+        code = STATUS_DIVERGED if status is Status.DIVERGED else 0
+        return self._result(scenario, t, S[:, :N_STATES], y, uc, u, xhat, nu, ey, code, t_end)
+
+
+def _midpoint(grid: np.ndarray, t: float) -> float:
+    k = min(max(np.searchsorted(grid, t, side="right") - 1, 0), grid.size - 2)
+    return 0.5 * (grid[k] + grid[k + 1])
+
+
+def _observer_outputs(form: ObserverForm, z, y):
+    xhat = form.Hz @ z + form.Hy @ y
+    e_y = y - form.C @ xhat
+    w = form.P2 @ e_y
+    nu = form.rho * w / (np.linalg.norm(w) + form.sigma) if form.rho > 0 else np.zeros_like(w)
+    return xhat, e_y, nu
+
+
+def _observer_derivative(form: ObserverForm, z, uc, y):
+    _, _, nu = _observer_outputs(form, z, y)
+    return form.F @ z + form.Bu @ uc + form.Ky @ y + form.Gn @ nu

@@ -1,0 +1,198 @@
+"""What one run simulates: duration, step, faults, initial state, uncertainty, noise,
+manoeuvre. Frozen and validated on construction."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..faults import Fault
+from ..models.hsv import STATE_NAMES
+
+__all__ = ["Scenario", "Uncertainty", "ManeuverComponent", "Maneuver", "MANEUVERS",
+           "maneuver"]
+
+DOUBLET, SINE = 0, 1
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """``eta_k(t) = amplitude_k sin(frequency_k t + phase_k)`` entering through ``D``, eq. (4).
+
+    The default is the paper's ``eta = 0.01 sin(t)``; ``frequency`` is in rad/s.
+    """
+
+    amplitude: tuple[float, ...] = (0.01,)
+    frequency: tuple[float, ...] = (1.0,)
+    phase: tuple[float, ...] = (0.0,)
+
+    def __post_init__(self):
+        sizes = {len(self.amplitude), len(self.frequency), len(self.phase)}
+        if len(sizes) != 1:
+            raise ValueError("uncertainty amplitude, frequency and phase need the same length")
+        for name in ("amplitude", "frequency", "phase"):
+            values = tuple(float(v) for v in getattr(self, name))
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError(f"uncertainty {name} must be finite")
+            object.__setattr__(self, name, values)
+
+    @classmethod
+    def none(cls, channels: int = 1) -> Uncertainty:
+        return cls((0.0,) * channels, (0.0,) * channels, (0.0,) * channels)
+
+
+@dataclass(frozen=True)
+class ManeuverComponent:
+    """One reference signal on a state deviation tracked by the LQR loop.
+
+    ``kind="doublet"``: ``+amplitude`` on ``[start, start+width)``, ``-amplitude`` on the next
+    ``width``; ``kind="sine"``: ``amplitude sin(2 pi frequency (t - start))`` for ``t >= start``.
+    """
+
+    kind: str
+    state: str
+    amplitude: float
+    start: float = 0.0
+    width: float = 1.0
+    frequency: float = 0.5
+
+    def __post_init__(self):
+        if self.kind not in ("doublet", "sine"):
+            raise ValueError(f"manoeuvre kind must be 'doublet' or 'sine', got {self.kind!r}")
+        if self.state not in STATE_NAMES:
+            raise ValueError(f"manoeuvre state {self.state!r} unknown; states: {STATE_NAMES}")
+        for name in ("amplitude", "start", "width", "frequency"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"manoeuvre {name} must be finite")
+        if self.width <= 0 or self.frequency <= 0 or self.start < 0:
+            raise ValueError("manoeuvre width and frequency must be positive, start >= 0")
+
+    @property
+    def switch_times(self) -> tuple[float, ...]:
+        if self.kind == "doublet":
+            return (self.start, self.start + self.width, self.start + 2 * self.width)
+        return (self.start,)
+
+
+@dataclass(frozen=True)
+class Maneuver:
+    """A named sum of reference components (attitude commands tracked by the LQR loop)."""
+
+    name: str
+    components: tuple[ManeuverComponent, ...] = ()
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        c = self.components
+        return (
+            np.array([DOUBLET if k.kind == "doublet" else SINE for k in c], dtype=np.int64),
+            np.array([STATE_NAMES.index(k.state) for k in c], dtype=np.int64),
+            np.array([k.amplitude for k in c], dtype=float),
+            np.array([k.start for k in c], dtype=float),
+            np.array([k.width if k.kind == "doublet" else k.frequency for k in c], dtype=float),
+        )
+
+
+_DEG = math.pi / 180.0
+MANEUVERS: dict[str, Maneuver] = {
+    "none": Maneuver("none"),
+    # repeated angle-of-attack and sideslip doublets through the fault window
+    "doublet": Maneuver("doublet", tuple(
+        ManeuverComponent("doublet", state, 0.5 * _DEG, start=t0, width=0.5)
+        for t0 in (1.0, 3.0, 5.0, 7.0, 9.0, 11.0, 13.0, 15.0, 17.0)
+        for state in ("alpha",)
+    ) + tuple(
+        ManeuverComponent("doublet", "beta", 0.3 * _DEG, start=t0 + 1.0, width=0.5)
+        for t0 in (1.0, 3.0, 5.0, 7.0, 9.0, 11.0, 13.0, 15.0, 17.0)
+    )),
+    # a sum of sines on alpha, beta and gamma_v (incommensurate frequencies)
+    "sines": Maneuver("sines", (
+        ManeuverComponent("sine", "alpha", 0.4 * _DEG, frequency=0.31),
+        ManeuverComponent("sine", "alpha", 0.2 * _DEG, frequency=0.73),
+        ManeuverComponent("sine", "beta", 0.3 * _DEG, frequency=0.47),
+        ManeuverComponent("sine", "gamma_v", 0.5 * _DEG, frequency=0.23),
+    )),
+}
+
+
+def maneuver(name: str | Maneuver | None) -> Maneuver:
+    """A shipped manoeuvre by name (``none``, ``doublet``, ``sines``) or the object itself."""
+    if name is None:
+        return MANEUVERS["none"]
+    if isinstance(name, Maneuver):
+        return name
+    try:
+        return MANEUVERS[name]
+    except KeyError:
+        raise ValueError(f"unknown manoeuvre {name!r}; choose one of {sorted(MANEUVERS)}") from None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One simulated flight.
+
+    Attributes
+    ----------
+    duration : float  [s]
+    dt : float  largest integration step [s]; steps land exactly on fault and manoeuvre times
+    faults : tuple of Fault
+    initial_state : (6,) deviation of the plant from trim at t = 0
+    uncertainty : Uncertainty  (through the simulator's D matrix)
+    noise_std : (p,) or None  standard deviation of white measurement noise, held per step
+    seed : int  seed of the noise generator
+    maneuver : Maneuver
+    record_every : int  keep every k-th step (the last point is always kept)
+    label : str
+    """
+
+    duration: float = 20.0
+    dt: float = 0.005
+    faults: tuple[Fault, ...] = ()
+    initial_state: tuple[float, ...] = (0.0,) * 6
+    uncertainty: Uncertainty = field(default_factory=Uncertainty)
+    noise_std: tuple[float, ...] | None = None
+    seed: int = 0
+    maneuver: Maneuver = field(default_factory=lambda: MANEUVERS["none"])
+    record_every: int = 1
+    label: str = ""
+
+    def __post_init__(self):
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"duration must be a positive finite time, got {self.duration}")
+        if not (math.isfinite(self.dt) and 0 < self.dt <= self.duration):
+            raise ValueError(f"dt must be positive and at most the duration, got {self.dt}")
+        object.__setattr__(self, "faults", tuple(self.faults))
+        for fault in self.faults:
+            if not isinstance(fault, Fault):
+                raise ValueError(f"faults must be Fault objects, got {fault!r}")
+        x0 = tuple(float(v) for v in self.initial_state)
+        if len(x0) != 6 or not all(math.isfinite(v) for v in x0):
+            raise ValueError(f"initial_state must be 6 finite numbers, got {self.initial_state}")
+        object.__setattr__(self, "initial_state", x0)
+        if self.noise_std is not None:
+            std = tuple(float(v) for v in self.noise_std)
+            if not all(math.isfinite(v) and v >= 0 for v in std):
+                raise ValueError("noise_std must be finite and non-negative")
+            object.__setattr__(self, "noise_std", std)
+        object.__setattr__(self, "maneuver", maneuver(self.maneuver))
+        if int(self.record_every) < 1:
+            raise ValueError("record_every must be a positive integer")
+
+    def breakpoints(self) -> np.ndarray:
+        """Times the step grid must land on: 0, the end, fault and manoeuvre switches."""
+        times = {0.0, float(self.duration)}
+        for fault in self.faults:
+            times.update((fault.start, fault.end))
+        for component in self.maneuver.components:
+            times.update(component.switch_times)
+        return np.array(sorted(t for t in times if 0.0 <= t <= self.duration))
+
+    def time_grid(self) -> np.ndarray:
+        """Step times: uniform between breakpoints, no step longer than ``dt``."""
+        points = self.breakpoints()
+        pieces = [points[:1]]
+        for a, b in zip(points[:-1], points[1:], strict=True):
+            steps = max(1, math.ceil((b - a) / self.dt - 1e-9))
+            pieces.append(np.linspace(a, b, steps + 1)[1:])
+        return np.concatenate(pieces)

@@ -1,0 +1,257 @@
+"""Faults of eqs. (5)-(7), LQR, and the closed-loop simulation engine."""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from smofdi.design.lqr import design_lqr
+from smofdi.errors import DesignError
+from smofdi.faults import (
+    PLOE,
+    ActuatorLimits,
+    Bias,
+    Drift,
+    HardOver,
+    Oscillatory,
+    Stuck,
+    parse_fault,
+)
+from smofdi.simulation import Scenario, Simulator, Status, Uncertainty
+
+PERTURBED = (0.01, -0.01, 0.01, 0.01, 0.005, 0.005)
+
+
+# ---------------------------------------------------------------- LQR
+def test_lqr_solves_the_riccati_equation_and_stabilises(linear):
+    design = design_lqr(linear.A, linear.B)
+    A, B, Q, R, P = linear.A, linear.B, design.Q, design.R, design.P
+    residual = A.T @ P + P @ A - P @ B @ np.linalg.solve(R, B.T) @ P + Q
+    assert np.max(np.abs(residual)) <= 1e-8 * np.max(np.abs(P))
+    np.testing.assert_allclose(design.K, np.linalg.solve(R, B.T @ P), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(np.sort_complex(design.poles),
+                               np.sort_complex(np.linalg.eigvals(A - B @ design.K)), atol=1e-8)
+    assert np.max(design.poles.real) < 0
+
+
+def test_lqr_matches_scipy_care(linear):
+    design = design_lqr(linear.A, linear.B, Q=np.eye(6), R=np.eye(4))
+    P = scipy.linalg.solve_continuous_are(linear.A, linear.B, np.eye(6), np.eye(4))
+    np.testing.assert_allclose(design.P, P, rtol=1e-7, atol=1e-9)
+
+
+def test_lqr_refuses_a_non_stabilisable_pair():
+    A = np.diag([1.0, -1.0])
+    B = np.array([[0.0], [1.0]])
+    with pytest.raises(DesignError, match="not stabilisable.*s = 1"):
+        design_lqr(A, B)
+
+
+# ---------------------------------------------------------------- faults
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: PLOE(2, 5, 10, effectiveness=1.2), r"\[0, 1\]"),
+        (lambda: PLOE(2, 5, 10, effectiveness=-0.1), r"\[0, 1\]"),
+        (lambda: Stuck(5, 5, 10, value=0.006), "out of range"),
+        (lambda: Stuck(0, 5, 10, value=0.006), "out of range"),
+        (lambda: Stuck(1, 10, 5, value=0.006), "empty"),
+        (lambda: Stuck(1, 5, 5, value=0.006), "empty"),
+        (lambda: Stuck(1, 5, 10, value=math.nan), "finite"),
+        (lambda: HardOver(1, 5, 10, direction=2), r"\+1 or -1"),
+    ],
+)
+def test_invalid_fault_parameters_are_rejected(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_fault_spec_parsing():
+    assert parse_fault("stuck:3:0.006:5:10") == Stuck(3, 5.0, 10.0, value=0.006)
+    assert parse_fault("ploe:2:0.2:5:inf") == PLOE(2, 5.0, math.inf, effectiveness=0.2)
+    assert parse_fault("oscillatory:1:0.01:2:4:3").frequency == 3.0
+    for bad in ("stuck:3:0.006:5", "jam:1:0:1:2", "stuck:x:1:2:3", "ploe:2:1.5:5:10"):
+        with pytest.raises(ValueError):
+            parse_fault(bad)
+
+
+FAULT_CASES = [
+    Stuck(3, 5.0, 10.0, value=0.006),
+    Stuck(1, 5.0, 10.0, value=-0.03, absolute=True),
+    PLOE(2, 5.0, 10.0, effectiveness=0.2),
+    Bias(4, 4.0, 8.0, value=0.004),
+    Drift(1, 3.0, 7.0, rate=0.002),
+    HardOver(2, 6.0, 6.5, direction=-1),
+    Oscillatory(4, 2.0, 9.0, amplitude=0.003, frequency=1.5),
+]
+
+
+@pytest.mark.parametrize("fault", FAULT_CASES, ids=lambda f: f.kind)
+def test_each_fault_changes_u_exactly_as_eq_5_inside_its_window(simulator, fault):
+    scenario = Scenario(duration=12.0, dt=0.01, faults=(fault,), initial_state=PERTURBED)
+    result = simulator.run(scenario)
+    assert result.status is Status.COMPLETED
+    t, uc, u = result.t, result.u_c, result.u
+    i = fault.actuator - 1
+    inside = result.fault_active[:, 0]
+    np.testing.assert_array_equal(inside, (t >= fault.start) & (t < fault.end))
+    trim_u = simulator.trim.u
+    limit = simulator.limits.position
+    expected = np.empty(t.size)
+    for k in range(t.size):
+        lam, f = fault.apply(1.0, 0.0, t[k], trim_u[i], limit)
+        expected[k] = lam * uc[k, i] + f if inside[k] else uc[k, i]
+    # eq. (5), then the position limit on the absolute deflection
+    expected = np.clip(trim_u[i] + expected, -limit, limit) - trim_u[i]
+    np.testing.assert_allclose(u[:, i], expected, rtol=0, atol=1e-15)
+    others = [j for j in range(4) if j != i]
+    applied = np.clip(trim_u[others] + uc[:, others], -limit, limit) - trim_u[others]
+    np.testing.assert_allclose(u[:, others], applied, rtol=0, atol=1e-15)
+
+
+def test_several_faults_at_once_combine(simulator):
+    faults = (PLOE(1, 2.0, 8.0, effectiveness=0.5), Bias(1, 4.0, 6.0, value=0.002),
+              Stuck(4, 3.0, 5.0, value=0.001))
+    result = simulator.run(Scenario(duration=8.0, dt=0.01, faults=faults, initial_state=PERTURBED))
+    k = np.searchsorted(result.t, 4.5)
+    assert result.u[k, 0] == pytest.approx(0.5 * result.u_c[k, 0] + 0.002, abs=1e-15)
+    assert result.u[k, 3] == 0.001
+
+
+def test_time_grid_lands_on_fault_times():
+    scenario = Scenario(duration=20.0, dt=0.03, faults=(Stuck(1, 5.0, 10.07, value=0.0),))
+    grid = scenario.time_grid()
+    for time in (0.0, 5.0, 10.07, 20.0):
+        assert np.min(np.abs(grid - time)) == 0.0
+    assert np.max(np.diff(grid)) <= 0.03 + 1e-12
+
+
+# ---------------------------------------------------------------- engine
+def test_fault_free_closed_loop_converges_to_trim(simulator):
+    scenario = Scenario(duration=20.0, dt=0.01, initial_state=PERTURBED,
+                        uncertainty=Uncertainty.none())
+    result = simulator.run(scenario)
+    deviation = np.abs(result.x_deviation)
+    assert np.max(deviation[0]) == pytest.approx(0.01)
+    assert np.max(deviation[-1]) < 1e-6
+    # and the decay follows the slowest LQR pole
+    slowest = np.max(simulator_poles(simulator).real)
+    assert np.max(deviation[-1]) < 1e3 * np.exp(slowest * 20.0) * 0.01
+
+
+def simulator_poles(simulator):
+    from smofdi.pipeline import closed_loop
+
+    return closed_loop().lqr.poles
+
+
+def test_engine_agrees_with_the_radau_reference_on_a_faulty_run(simulator):
+    scenario = Scenario(duration=20.0, dt=0.01, faults=(Stuck(3, 5.0, 10.0, value=0.006),),
+                        initial_state=PERTURBED)
+    fast = simulator.run(scenario)
+    reference = simulator.run_reference(scenario, rtol=1e-10, atol=1e-12)
+    np.testing.assert_array_equal(fast.t, reference.t)
+    span = np.ptp(reference.x, axis=0)
+    # RK4 at 0.01 s on a loop whose fastest pole is ~4.6 rad/s: error ~ (h |s|)^4 / 120
+    assert np.max(np.abs(fast.x - reference.x) / span) < 1e-6
+    np.testing.assert_allclose(fast.u, reference.u, atol=1e-8)
+
+
+def test_engine_with_noise_and_actuator_dynamics_agrees_with_the_reference(loop):
+    limits = ActuatorLimits(position=math.radians(20), rate=math.radians(20), time_constant=0.05)
+    simulator = loop.simulator(limits=limits)
+    scenario = Scenario(duration=6.0, dt=0.005, faults=(PLOE(2, 1.0, 4.0, effectiveness=0.3),),
+                        initial_state=PERTURBED, noise_std=(1e-4,) * 4, seed=7)
+    fast = simulator.run(scenario)
+    reference = simulator.run_reference(scenario, rtol=1e-9, atol=1e-12)
+    span = np.ptp(reference.x, axis=0)
+    assert np.max(np.abs(fast.x - reference.x) / span) < 1e-5
+    rate = np.abs(np.diff(fast.u_c * 0 + fast.u, axis=0)[:, [0, 2, 3]]) / 0.005
+    assert np.max(rate) <= math.radians(20) * (1 + 1e-9)
+
+
+def test_position_limit_is_respected(simulator):
+    scenario = Scenario(duration=3.0, dt=0.01, faults=(HardOver(1, 1.0, 2.0, direction=1),))
+    result = simulator.run(scenario)
+    absolute = result.u + simulator.trim.u
+    assert np.max(np.abs(absolute)) <= simulator.limits.position + 1e-15
+    assert np.max(absolute[:, 0]) == pytest.approx(simulator.limits.position)
+
+
+def test_unstable_configuration_returns_diverged_with_a_time(loop):
+    open_loop = loop.simulator(K=np.zeros((4, 6)))
+    result = open_loop.run(Scenario(duration=60.0, dt=0.01, initial_state=PERTURBED))
+    assert result.status is Status.DIVERGED
+    assert 0.0 < result.t_end < 60.0
+    assert np.all(np.isfinite(result.x))
+    assert "t = " in result.message
+    assert result.t[-1] <= result.t_end
+
+
+def test_batch_keeps_going_past_a_diverging_and_a_failing_run(simulator):
+    good = Scenario(duration=5.0, dt=0.01, initial_state=PERTURBED)
+    # a rudder stuck at 0.3 rad: the loop cannot hold the lateral axis (cf. the paper's input 3)
+    diverging = Scenario(duration=30.0, dt=0.01, faults=(Stuck(3, 1.0, 30.0, value=0.3),))
+    failing = Scenario(duration=5.0, dt=0.01, noise_std=(1e-3,) * 3)  # wrong length: 3 != 4
+    results = simulator.run_batch([good, diverging, failing, good], workers=2)
+    assert [r.status for r in results] == [Status.COMPLETED, Status.DIVERGED, Status.FAILED,
+                                           Status.COMPLETED]
+    assert "noise_std needs 4 entries" in results[2].message
+    np.testing.assert_array_equal(results[0].x, results[3].x)
+
+
+def test_batch_equals_sequential_runs(simulator):
+    rng = np.random.default_rng(11)
+    scenarios = [Scenario(duration=3.0, dt=0.01, initial_state=tuple(rng.normal(0, 0.01, 6)))
+                 for _ in range(6)]
+    batch = simulator.run_batch(scenarios, workers=2)
+    for scenario, result in zip(scenarios, batch, strict=True):
+        np.testing.assert_array_equal(result.x, simulator.run(scenario).x)
+
+
+def test_results_convert_to_dataframe_and_parquet(simulator, tmp_path):
+    import pandas as pd
+
+    scenario = Scenario(duration=2.0, dt=0.01, faults=(Stuck(2, 1.0, 1.5, value=0.006),),
+                        record_every=5)
+    result = simulator.run(scenario)
+    frame = result.to_dataframe()
+    assert frame.shape[0] == result.t.size == 41
+    np.testing.assert_array_equal(frame["alpha"].to_numpy(), result.x[:, 3])
+    path = tmp_path / "run.parquet"
+    result.to_parquet(path)
+    back = pd.read_parquet(path)
+    np.testing.assert_array_equal(back["u_delta_2"].to_numpy(), result.u[:, 1])
+    assert back["fault_1_active"].sum() == 10
+
+
+def test_plot_helper_draws_into_given_axes(simulator):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    result = simulator.run(Scenario(duration=2.0, dt=0.01, initial_state=PERTURBED))
+    fig, ax = plt.subplots(3, 2)
+    axes = result.plot("states", ax=ax)
+    assert axes[0] is ax[0, 0]
+    np.testing.assert_allclose(ax[0, 0].lines[0].get_ydata(),
+                               np.degrees(result.x_deviation[:, 0]))
+    plt.close(fig)
+
+
+def test_scenario_rejects_bad_input():
+    with pytest.raises(ValueError, match="duration"):
+        Scenario(duration=-1.0)
+    with pytest.raises(ValueError, match="dt"):
+        Scenario(dt=0.0)
+    with pytest.raises(ValueError, match="initial_state"):
+        Scenario(initial_state=(0.0, math.nan, 0, 0, 0, 0))
+    with pytest.raises(ValueError, match="unknown manoeuvre"):
+        Scenario(maneuver="loop")
+
+
+def test_simulator_rejects_a_wrong_gain_shape(loop):
+    with pytest.raises(ValueError, match=r"K must have shape \(4, 6\)"):
+        Simulator(loop.model, loop.trim, np.zeros((6, 4)))
