@@ -104,6 +104,39 @@ def _linearize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _vector(size: int):
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.replace(" ", "").split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {size} comma-separated numbers, got "
+                                             f"{text!r}") from None
+        if len(values) != size or not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"expected {size} finite comma-separated numbers, "
+                                             f"got {text!r}")
+        return values
+
+    return parse
+
+
+def _fault(text: str):
+    from .faults import parse_fault
+
+    try:
+        return parse_fault(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+SIMULATE_HELP = """\
+Fault SPEC: KIND:ACTUATOR:VALUE:START:END with actuators 1-4 as in the paper (right/left
+body flap, right/left rudder); END may be inf. VALUE is the stuck deviation from the trim
+deflection in rad (stuck, unless --absolute-stuck), the remaining effectiveness lambda
+(ploe: 0.2 is an 80 %% loss), the offset in rad (bias), the rate in rad/s (drift), +1/-1
+(hardover) or the amplitude in rad (oscillatory, 1 Hz; a sixth field sets the frequency).
+Example: --fault stuck:3:0.006:5:10 --fault ploe:2:0.2:5:10"""
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="smofdi",
@@ -116,12 +149,94 @@ def build_parser() -> argparse.ArgumentParser:
     lin_parser = sub.add_parser("linearize", help="A, B, C, D at the trim point (eq. 4)")
     _add_model_options(lin_parser)
     lin_parser.add_argument("--json", action="store_true", help="print one JSON object")
-    for extend in _EXTENSIONS:
-        extend(sub)
+    sim_parser = sub.add_parser("simulate", help="closed-loop run with faults",
+                                description="Simulate the nonlinear HSV with LQR and faults.",
+                                epilog=SIMULATE_HELP,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_model_options(sim_parser)
+    _add_simulation_options(sim_parser)
+    sim_parser.add_argument("--json", action="store_true", help="print one JSON object")
+    sim_parser.add_argument("--plot", metavar="FILE", help="write a PNG of states and inputs")
     return parser
 
 
-_EXTENSIONS: list[Callable] = []
+def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("simulation")
+    group.add_argument("--duration", type=_finite_float, default=20.0, help="seconds (20)")
+    group.add_argument("--dt", type=_finite_float, default=0.005, help="largest step, s (0.005)")
+    group.add_argument("--fault", type=_fault, action="append", default=[], metavar="SPEC",
+                       help="a fault, KIND:ACTUATOR:VALUE:START:END (repeatable)")
+    group.add_argument("--absolute-stuck", action="store_true",
+                       help="stuck VALUEs are absolute surface positions, not deviations")
+    group.add_argument("--x0", type=_vector(6), default=(0.0,) * 6,
+                       help="initial deviation from trim: wx,wy,wz,alpha,beta,gamma_v (rad)")
+    group.add_argument("--no-uncertainty", action="store_true",
+                       help="drop the paper's eta = 0.01 sin t")
+
+
+def _scenario_from_args(args: argparse.Namespace):
+    from dataclasses import replace
+
+    from .faults import Stuck
+    from .simulation import Scenario, Uncertainty
+
+    faults = tuple(replace(f, absolute=True) if args.absolute_stuck and isinstance(f, Stuck)
+                   else f for f in args.fault)
+    for fault in faults:
+        if fault.start >= args.duration:
+            raise ValueError(f"fault on actuator {fault.actuator} starts at {fault.start} s, "
+                             f"after the end of the run ({args.duration} s)")
+    uncertainty = Uncertainty.none() if args.no_uncertainty else Uncertainty()
+    return Scenario(duration=args.duration, dt=args.dt, faults=faults, initial_state=args.x0,
+                    uncertainty=uncertainty)
+
+
+@command("simulate")
+def _simulate(args: argparse.Namespace) -> int:
+    from .pipeline import closed_loop
+
+    scenario = _scenario_from_args(args)
+    loop = closed_loop(model_from_args(args))
+    result = loop.simulator().run(scenario)
+    payload = {
+        "status": result.status.value,
+        "message": result.message,
+        "t_final": float(result.t[-1]),
+        "x_final": result.x[-1].tolist(),
+        "x_final_deviation": result.x_deviation[-1].tolist(),
+        "u_final": result.u[-1].tolist(),
+        "faults": [f"{f.kind}:{f.actuator}:{f.start}:{f.end}" for f in scenario.faults],
+    }
+    if args.plot:
+        _plot_run(result, args.plot)
+    from .models import STATE_NAMES
+
+    rows = [["state", "final deviation"]] + [
+        [n, f"{v:.4g}"] for n, v in zip(STATE_NAMES, result.x_deviation[-1], strict=True)]
+    text = (f"status {result.status.value} at t = {result.t[-1]:.3f} s {result.message}\n"
+            + _table("", rows))
+    _emit(args, payload, text)
+    return 0
+
+
+def _plot_run(result, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .plots import plot_inputs, plot_states, style
+
+    style()
+    fig = plt.figure(figsize=(11, 11))
+    grid = fig.add_gridspec(5, 2)
+    states = [fig.add_subplot(grid[i // 2, i % 2]) for i in range(6)]
+    inputs = [fig.add_subplot(grid[3 + i // 2, i % 2]) for i in range(4)]
+    plot_states(result, ax=np.array(states))
+    plot_inputs(result, ax=np.array(inputs))
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

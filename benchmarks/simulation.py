@@ -1,0 +1,166 @@
+"""Benchmark: one 20 s closed-loop run (nonlinear HSV + LQR + stuck fault on input 3).
+
+The engine (compiled fixed-step RK4) against python-control ``input_output_response`` on an
+equivalent ``nlsys`` and plain ``scipy.integrate.solve_ivp``, each checked against a Radau
+reference at rtol = 1e-10. Every tool is run at the loosest setting that meets the accuracy
+target (max state error <= 1e-6 of each state's range), so the times compare equal accuracy.
+Prints one JSON object.
+
+    python benchmarks/simulation.py [--repeats 5] [--batch 64]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import time
+
+import control
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from smofdi.faults import Stuck
+from smofdi.pipeline import closed_loop
+from smofdi.simulation import Scenario
+
+TARGET = 1e-6
+X0 = (0.01, -0.01, 0.01, 0.01, 0.005, 0.005)
+FAULT = Stuck(3, 5.0, 10.0, value=0.006)
+
+
+def median_time(function, repeats):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        value = function()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), value
+
+
+def cold_compile_seconds() -> float:
+    """JIT compile time of the kernel in a fresh process with an empty numba cache."""
+    import subprocess
+    import sys
+    import tempfile
+
+    code = ("import time; from smofdi.pipeline import closed_loop; "
+            "from smofdi.simulation import Scenario; s = closed_loop().simulator(); "
+            "t = time.perf_counter(); s.run(Scenario(duration=0.1, dt=0.01)); "
+            "print(time.perf_counter() - t)")
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--batch", type=int, default=64)
+    args = parser.parse_args()
+
+    loop = closed_loop()
+    sim = loop.simulator()
+    model, trim, K, D = loop.model, loop.trim, loop.lqr.K, loop.linear.D[:, 0]
+    limit = sim.limits.position
+
+    def closed_loop_rhs(t, x):
+        u = trim.u - K @ (x - trim.x)
+        if FAULT.start <= t < FAULT.end:
+            u[2] = trim.u[2] + FAULT.value
+        return model.dynamics(t, x, np.clip(u, -limit, limit)) + D * 0.01 * math.sin(t)
+
+    compile_s = cold_compile_seconds()
+
+    reference_scenario = Scenario(duration=20.0, dt=0.02, faults=(FAULT,), initial_state=X0)
+    reference = sim.run_reference(reference_scenario, rtol=1e-10, atol=1e-13)
+    t_eval = reference.t
+    span = np.ptp(reference.x, axis=0)
+
+    def error(x):
+        return float(np.max(np.abs(x - reference.x) / span))
+
+    # --- engine: the largest step meeting the target
+    engine = None
+    for dt in (0.025, 0.02, 0.01, 0.005):
+        scenario = Scenario(duration=20.0, dt=dt, faults=(FAULT,), initial_state=X0)
+        seconds, result = median_time(lambda s=scenario: sim.run(s), args.repeats)
+        ref_dt = sim.run_reference(scenario, rtol=1e-10, atol=1e-13)
+        e = float(np.max(np.abs(result.x - ref_dt.x) / np.ptp(ref_dt.x, axis=0)))
+        if e <= TARGET:
+            engine = {"dt": dt, "seconds": seconds, "error": e}
+            break
+
+    # --- python-control input_output_response on an nlsys (no inputs: the loop is closed)
+    system = control.nlsys(lambda t, x, u, params: closed_loop_rhs(t, x), None, states=6,
+                           inputs=0, outputs=6, name="hsv_closed_loop")
+    x_start = trim.x + np.array(X0)
+    python_control = None
+    for rtol in (1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 1e-9):
+        def run_pc(rtol=rtol):
+            return control.input_output_response(
+                system, t_eval, 0, x_start,
+                solve_ivp_kwargs={"rtol": rtol, "atol": rtol * 1e-3})
+        seconds, response = median_time(run_pc, max(1, args.repeats // 2))
+        e = error(np.asarray(response.states).T)
+        if e <= TARGET:
+            python_control = {"rtol": rtol, "seconds": seconds, "error": e}
+            break
+
+    # --- plain solve_ivp, restarted at the fault times (its best use)
+    plain = None
+    for rtol in (1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 1e-9):
+        def run_ivp(rtol=rtol):
+            pieces, x = [], x_start
+            for a, b in ((0.0, 5.0), (5.0, 10.0), (10.0, 20.0)):
+                inside = t_eval[(t_eval >= a) & ((t_eval < b) | (b == 20.0))]
+                sol = solve_ivp(closed_loop_rhs, (a, b), x, rtol=rtol, atol=rtol * 1e-3,
+                                dense_output=True)
+                pieces.append(sol.sol(inside).T)
+                x = sol.y[:, -1]
+            return np.concatenate(pieces)
+        seconds, states = median_time(run_ivp, max(1, args.repeats // 2))
+        e = error(states)
+        if e <= TARGET:
+            plain = {"rtol": rtol, "seconds": seconds, "error": e}
+            break
+
+    # --- batch throughput, 1 and 2 worker threads
+    rng = np.random.default_rng(0)
+    batch = [Scenario(duration=20.0, dt=engine["dt"], faults=(FAULT,),
+                      initial_state=tuple(rng.normal(0.0, 0.01, 6)), record_every=10)
+             for _ in range(args.batch)]
+    throughput = {}
+    for workers in (1, 2):
+        seconds, _ = median_time(lambda w=workers: sim.run_batch(batch, workers=w), 3)
+        throughput[workers] = args.batch / seconds
+
+    print(json.dumps({
+        "scenario": "20 s, nonlinear HSV (winged-cone, Mach 15) + LQR + stuck 0.006 rad on "
+                    "input 3 over 5-10 s, eta = 0.01 sin t",
+        "accuracy_target": TARGET,
+        "engine_s": engine["seconds"],
+        "engine_dt": engine["dt"],
+        "engine_max_error": engine["error"],
+        "compile_s": compile_s,
+        "python_control_s": python_control["seconds"],
+        "python_control_rtol": python_control["rtol"],
+        "python_control_max_error": python_control["error"],
+        "solve_ivp_s": plain["seconds"],
+        "solve_ivp_rtol": plain["rtol"],
+        "solve_ivp_max_error": plain["error"],
+        "ratio_vs_python_control": python_control["seconds"] / engine["seconds"],
+        "ratio_vs_solve_ivp": plain["seconds"] / engine["seconds"],
+        "throughput_1_core": throughput[1],
+        "throughput_2_cores": throughput[2],
+        "scaling_1_to_2": throughput[2] / throughput[1],
+        "cpu_count": os.cpu_count(),
+    }, indent=2))
+
+
+if __name__ == "__main__":
+    main()
