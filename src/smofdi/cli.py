@@ -157,7 +157,56 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulation_options(sim_parser)
     sim_parser.add_argument("--json", action="store_true", help="print one JSON object")
     sim_parser.add_argument("--plot", metavar="FILE", help="write a PNG of states and inputs")
+    design_parser = sub.add_parser(
+        "design", help="sliding mode observer design (Section 3)",
+        description="Design the sliding mode observer: conditions, T1, LMIs (13)-(14), gains.")
+    design_parser.add_argument("--system", default="hsv",
+                               help="hsv (the nonlinear model's linearisation), paper-linear (the "
+                                    "printed Section 4 model) or a TOML file with A, B, C[, D]")
+    design_parser.add_argument("--unknown-input", default="actuators",
+                               help="actuators | actuators:1,2 | uncertainty | a '+' combination")
+    design_parser.add_argument("--sigma", type=_finite_float, default=0.001,
+                               help="boundary layer of eq. (11)")
+    design_parser.add_argument("--rho", type=_finite_float, help="switching gain (default eq. 24)")
+    design_parser.add_argument("--solver", choices=("CLARABEL", "SCS"))
+    design_parser.add_argument("--json", action="store_true", help="print one JSON object")
     return parser
+
+
+def _design_system(spec: str):
+    """(A, B, C, D, name) of ``--system``: ``hsv``, ``paper-linear`` or a TOML path."""
+    if spec == "hsv":
+        from .models import HSVModel
+
+        linear = HSVModel.default().linearize()
+        return linear.A, linear.B, linear.C, linear.D, "hsv"
+    from .models.linear_system import load_linear_system
+
+    system = load_linear_system(spec)
+    return system.A, system.B, system.C, system.D, system.name
+
+
+@command("design")
+def _design(args: argparse.Namespace) -> int:
+    from .design.smo import design_smo
+
+    A, B, C, D, name = _design_system(args.system)
+    design = design_smo(A, B, C, D, unknown_input=args.unknown_input, sigma=args.sigma,
+                        rho=args.rho, solver=args.solver)
+    payload = {"system": name, **design.to_dict()}
+    text = "\n\n".join([
+        f"sliding mode observer for {name!r}, unknown input: {design.unknown_input.describe()}",
+        _matrix("T1 =", design.T1), _matrix("L0 =", design.L0), _matrix("L =", design.L),
+        _matrix("G =", design.G),
+        f"rho = {design.rho:.4g}, sigma = {design.sigma:.4g}, gamma = {design.gamma:.4g}, "
+        f"LMI margin = {design.lmi_margin:.3g} ({design.solver})",
+        "sliding poles: " + np.array2string(design.sliding_poles, precision=4),
+        "error poles: " + np.array2string(design.error_poles, precision=4),
+        "invariant zeros: " + np.array2string(design.invariant_zeros, precision=4),
+        f"largest chattering-free RK4 step: {design.max_step():.3g} s",
+    ])
+    _emit(args, payload, text)
+    return 0
 
 
 def _add_simulation_options(parser: argparse.ArgumentParser) -> None:

@@ -16,7 +16,8 @@ Two changes to eq. (13) as printed, both needed for a solvable strict LMI:
 Minimising ``gamma`` alone drives the sliding poles ``eig(A11 + L0 A21)`` towards minus
 infinity (huge gains, a stiff observer); an LMI region keeps them in the disk
 ``|s| <= pole_radius``: ``[-r P1, P1 Ac; Ac' P1, -r P1] <= 0`` with ``Ac = A11 + L0 A21``
-(Chilali & Gahinet 1996). Invariant zeros that ``L0`` cannot move must lie in that disk.
+(Chilali & Gahinet 1996), and a decay-rate constraint ``P1 Ac + Ac' P1 <= -2 d P1`` keeps
+them left of ``Re s = -d``. Invariant zeros that ``L0`` cannot move must lie in that region.
 
 Every constraint carries an explicit margin ``Phi <= -eps I``, ``P_i >= eps I``; the solver
 must report ``optimal``; every block is re-checked with ``eigvalsh`` after the solve and the
@@ -25,6 +26,7 @@ achieved margin is stored.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -63,7 +65,7 @@ class LMISolution:
 
 def phi_matrix(P1, P2, L0, lv, A11, A21, D1, D2, gamma, output_weight: bool = True):
     """The matrix ``Phi`` of eq. (13) (with the two changes above) for given values."""
-    k, p, h = A11.shape[0], A21.shape[0], D1.shape[1]
+    k, h = A11.shape[0], D1.shape[1]
     Ac = A11 + L0 @ A21
     Phi11 = P1 @ Ac + Ac.T @ P1 + (np.eye(k) if output_weight else 0.0)
     Phi12 = A21.T @ P2
@@ -74,7 +76,7 @@ def phi_matrix(P1, P2, L0, lv, A11, A21, D1, D2, gamma, output_weight: bool = Tr
     return np.block([[Phi11, Phi12, Phi13], [Phi12.T, Phi22, Phi23], [Phi13.T, Phi23.T, Phi33]])
 
 
-def _solve_once(a, A11, A21, D1, D2, N_E, eps, solver, radius):
+def _solve_once(a, A11, A21, D1, D2, N_E, eps, solver, radius, decay):
     k, p, h, r = A11.shape[0], A21.shape[0], D1.shape[1], N_E.shape[1]
     P1 = cp.Variable((k, k), symmetric=True) if k else None
     P2 = cp.Variable((p, p), symmetric=True)
@@ -101,11 +103,15 @@ def _solve_once(a, A11, A21, D1, D2, N_E, eps, solver, radius):
         PAc = P1 @ A11 + YA
         disk = cp.bmat([[-radius * P1, PAc], [PAc.T, -radius * P1]])
         constraints.append(0.5 * (disk + disk.T) << 0)
+        if decay > 0:
+            constraints.append(PAc + PAc.T + 2.0 * decay * P1 << 0)
     regulariser = cp.trace(P2) + (cp.trace(P1) if k else 0)
     objective = cp.Minimize(g2 + 1e-6 * regulariser if h else regulariser)
     problem = cp.Problem(objective, constraints)
     try:
-        problem.solve(solver=solver)
+        with warnings.catch_warnings():  # an inaccurate status is handled below
+            warnings.simplefilter("ignore", UserWarning)
+            problem.solve(solver=solver)
     except (cp.error.SolverError, ValueError) as exc:
         return None, f"{solver} failed: {exc}"
     if problem.status != cp.OPTIMAL:
@@ -117,7 +123,8 @@ def _solve_once(a, A11, A21, D1, D2, N_E, eps, solver, radius):
 
 
 def solve_sliding_lmi(A11, A21, D1, D2, N_E, *, solver: str | None = None, eps: float = 1e-6,
-                      lv_rate: float | None = None, pole_radius: float = 20.0) -> LMISolution:
+                      lv_rate: float | None = None, pole_radius: float = 20.0,
+                      decay_rate: float = 0.0) -> LMISolution:
     """Solve (13)-(14) for ``P1, P2, L0`` with ``l_v = -a I``.
 
     Parameters
@@ -129,6 +136,7 @@ def solve_sliding_lmi(A11, A21, D1, D2, N_E, *, solver: str | None = None, eps: 
     eps : strictness margin
     lv_rate : ``a`` of ``l_v = -a I``; default the smallest feasible power of two
     pole_radius : the sliding poles are placed in ``|s| <= pole_radius`` [rad/s]
+    decay_rate : and left of ``Re s = -decay_rate``
 
     Raises
     ------
@@ -146,7 +154,8 @@ def solve_sliding_lmi(A11, A21, D1, D2, N_E, *, solver: str | None = None, eps: 
     k, p = A11.shape[0], A21.shape[0]
     for a in rates:
         for name in solvers:
-            values, status = _solve_once(a, A11, A21, D1, D2, N_E, eps, name, pole_radius)
+            values, status = _solve_once(a, A11, A21, D1, D2, N_E, eps, name, pole_radius,
+                                         decay_rate)
             if values is None:
                 statuses.append(f"a={a:g}: {status}")
                 continue

@@ -169,6 +169,30 @@ class SMODesign:
         """Largest RK4 step of the step rule, see :func:`step_limit`."""
         return step_limit(self.observer_form())
 
+    def reconstruction_bound(self, fault_norm: float) -> float:
+        r"""Bound on ``||g_hat - g||`` for a constant fault of norm ``fault_norm`` once the
+        sliding motion has settled (``e1 -> 0``, no ``eta``), from the boundary layer.
+
+        Inside the layer ``0 = l_v e2 + E2 g - nu`` and ``nu = rho P e2 / (||P e2|| + sigma)``
+        (``P = P2_unit``), so ``g_hat - g = W l_v e2`` with
+        ``||P e2|| = sigma ||nu|| / (rho - ||nu||)``:
+
+        .. math:: \lVert \hat g - g \rVert \le \lVert W \rVert \lVert l_v \rVert
+                  \lVert P^{-1} \rVert \frac{\sigma \bar\nu}{\rho - \bar\nu},
+                  \qquad \bar\nu = 1.01 \lVert E_2 \rVert \lVert g \rVert
+
+        Returns ``inf`` when ``rho <= nu_bar`` (the switching gain cannot hold the sliding).
+        """
+        k = self.A.shape[0] - self.C.shape[0]
+        E2 = self.E_bar[k:]
+        nu_bar = 1.01 * np.linalg.norm(E2, 2) * fault_norm
+        if self.rho <= nu_bar:
+            return np.inf
+        P = self.P2_unit
+        return float(np.linalg.norm(self.W, 2) * np.linalg.norm(self.lv, 2)
+                     * np.linalg.norm(np.linalg.inv(P), 2) * self.sigma * nu_bar
+                     / (self.rho - nu_bar))
+
     def with_gains(self, rho: float | None = None, sigma: float | None = None,
                    name: str | None = None) -> SMODesign:
         """The same design with another switching gain, boundary layer or name."""
@@ -180,9 +204,10 @@ class SMODesign:
 
     def to_dict(self) -> dict:
         """Every attribute as JSON-ready lists (complex numbers as ``[re, im]``)."""
-        def encode(value):
+        def encode(value, complex_=False):
             if isinstance(value, np.ndarray):
-                if np.iscomplexobj(value):
+                if complex_ or np.iscomplexobj(value):
+                    value = value.astype(complex)
                     return [[float(v.real), float(v.imag)] for v in value.ravel()]
                 return value.tolist()
             return value
@@ -190,7 +215,8 @@ class SMODesign:
         keys = ("T1", "A_bar", "B_bar", "C_bar", "D_bar", "E_bar", "L0", "lv", "P1", "P2", "T2",
                 "L", "G", "W", "rho", "sigma", "sliding_poles", "error_poles", "invariant_zeros",
                 "gamma", "lmi_margin", "solver")
-        payload = {key: encode(getattr(self, key)) for key in keys}
+        payload = {key: encode(getattr(self, key), key.endswith(("poles", "zeros")))
+                   for key in keys}
         payload["unknown_input"] = self.unknown_input.spec()
         payload["bounds"] = dict(self.bounds)
         payload["max_step"] = self.max_step()
@@ -199,12 +225,16 @@ class SMODesign:
 
 def step_limit(form: ObserverForm) -> float:
     """Step rule against chattering: ``dt <= 1 / |lambda|_max`` of the observer's linear part
-    inside the boundary layer, ``F - (rho/sigma) G_n P2 C``.
+    inside the boundary layer, ``F - (rho/sigma) G_n P2 C`` (so ``dt`` scales with
+    ``sigma / rho``).
 
-    For a real eigenvalue ``-|lambda|`` the RK4 amplification factor
-    ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24`` at ``z = -|lambda| dt >= -1`` lies in
-    ``[0.375, 1)``: the output error decays monotonically instead of flipping sign from step
-    to step (numerical chattering, which starts past ``|z| ~ 1.6`` and diverges past 2.785).
+    Inside the layer the injection is linear with gain ``rho / sigma``. RK4's amplification
+    factor ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24`` is positive for every real ``z`` but
+    exceeds 1 in modulus past ``z = -2.785``: a longer step makes the layer unstable, the
+    output error leaves it, and the saturated injection then switches from step to step
+    (numerical chattering) or the discrete loop settles on a spurious equilibrium with a wrong
+    reconstruction. ``|z| <= 1`` keeps a factor 2.8 from that edge, with ``R(z)`` in
+    ``[0.375, 1)``: a monotone, chatter-free decay.
     """
     stiffness = form.stiffness()
     return 1.0 / stiffness if stiffness > 0 else np.inf
@@ -310,8 +340,11 @@ def design_smo(A, B, C, D=None, *, unknown_input="actuators", rho: float | None 
     k = n - C.shape[0]
     A11, A12, A21, A22 = form.blocks()
     D1, D2 = D_bar_res[:k], D_bar_res[k:]
+    # decay of the sliding motion: 0.5 rad/s, or half the slowest fixed (invariant) zero's
+    decay = 0.5 if zeros.size == 0 else min(0.5, 0.5 * float(np.min(-zeros.real)))
     lmi: LMISolution = solve_sliding_lmi(A11, A21, D1, D2, form.N_E, solver=solver, eps=eps,
-                                         lv_rate=lv_rate, pole_radius=pole_radius)
+                                         lv_rate=lv_rate, pole_radius=pole_radius,
+                                         decay_rate=decay)
     L0, lv = lmi.L0, lmi.lv
     p = C.shape[0]
     # T2 = [I L0; 0 I] and the transformed blocks (proof of Theorem 1)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +13,7 @@ from ..models.hsv import INPUT_NAMES, STATE_NAMES
 __all__ = ["Status", "ObserverResult", "SimulationResult"]
 
 
-class Status(str, Enum):
+class Status(StrEnum):
     """How a run ended."""
 
     COMPLETED = "completed"
