@@ -221,6 +221,11 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
                        help="initial deviation from trim: wx,wy,wz,alpha,beta,gamma_v (rad)")
     group.add_argument("--no-uncertainty", action="store_true",
                        help="drop the paper's eta = 0.01 sin t")
+    group.add_argument("--maneuver", default="none", choices=("none", "doublet", "sines"),
+                       help="attitude commands tracked by the LQR loop (excitation for PLOE)")
+    group.add_argument("--calibration-runs", type=int, default=40,
+                       help="fault-free runs that calibrate the detection threshold (40)")
+    group.add_argument("--seed", type=int, default=0, help="seed of the calibration draws")
 
 
 def _scenario_from_args(args: argparse.Namespace):
@@ -237,16 +242,25 @@ def _scenario_from_args(args: argparse.Namespace):
                              f"after the end of the run ({args.duration} s)")
     uncertainty = Uncertainty.none() if args.no_uncertainty else Uncertainty()
     return Scenario(duration=args.duration, dt=args.dt, faults=faults, initial_state=args.x0,
-                    uncertainty=uncertainty)
+                    uncertainty=uncertainty, maneuver=args.maneuver)
 
 
 @command("simulate")
 def _simulate(args: argparse.Namespace) -> int:
+    from .study import calibrated_scheme
+
+    if args.calibration_runs < 1:
+        raise ValueError("--calibration-runs must be at least 1")
+    scenario = _scenario_from_args(args)
     from .pipeline import closed_loop
 
-    scenario = _scenario_from_args(args)
     loop = closed_loop(model_from_args(args))
-    result = loop.simulator().run(scenario)
+    scheme, simulator = calibrated_scheme(loop, runs=args.calibration_runs,
+                                          rng=np.random.default_rng(args.seed),
+                                          maneuver=args.maneuver, duration=args.duration,
+                                          uncertainty=scenario.uncertainty)
+    result = simulator.run(scenario)
+    diagnosis = scheme.diagnose(result)
     payload = {
         "status": result.status.value,
         "message": result.message,
@@ -255,37 +269,29 @@ def _simulate(args: argparse.Namespace) -> int:
         "x_final_deviation": result.x_deviation[-1].tolist(),
         "u_final": result.u[-1].tolist(),
         "faults": [f"{f.kind}:{f.actuator}:{f.start}:{f.end}" for f in scenario.faults],
+        "maneuver": args.maneuver,
+        "threshold": {"level": scheme.threshold.level, "reference": scheme.threshold.reference},
+        **diagnosis.to_dict(scenario.faults),
     }
     if args.plot:
-        _plot_run(result, args.plot)
+        _plot_run(result, args.plot, diagnosis)
     from .models import STATE_NAMES
 
     rows = [["state", "final deviation"]] + [
         [n, f"{v:.4g}"] for n, v in zip(STATE_NAMES, result.x_deviation[-1], strict=True)]
+    detection = (f"alarm at t = {diagnosis.detection_time:.4f} s, isolated actuator "
+                 f"{payload['isolated_actuator']}, kind {payload['fault_kind']}"
+                 if diagnosis.detected else "no alarm")
     text = (f"status {result.status.value} at t = {result.t[-1]:.3f} s {result.message}\n"
-            + _table("", rows))
+            f"{detection}\n" + _table("", rows))
     _emit(args, payload, text)
     return 0
 
 
-def _plot_run(result, path: str) -> None:
-    import matplotlib
+def _plot_run(result, path: str, diagnosis=None) -> None:
+    from .plots import figure_run
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .plots import plot_inputs, plot_states, style
-
-    style()
-    fig = plt.figure(figsize=(11, 11))
-    grid = fig.add_gridspec(5, 2)
-    states = [fig.add_subplot(grid[i // 2, i % 2]) for i in range(6)]
-    inputs = [fig.add_subplot(grid[3 + i // 2, i % 2]) for i in range(4)]
-    plot_states(result, ax=np.array(states))
-    plot_inputs(result, ax=np.array(inputs))
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    figure_run(result, diagnosis, path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 
-__all__ = ["plot_states", "plot_inputs", "style", "STATE_LABELS", "INPUT_LABELS"]
+__all__ = ["plot_states", "plot_inputs", "plot_residual", "plot_fault_estimate", "figure_run",
+           "style", "STATE_LABELS", "INPUT_LABELS"]
 
 STATE_LABELS = (
     (r"$\omega_x$", "deg/s"), (r"$\omega_y$", "deg/s"), (r"$\omega_z$", "deg/s"),
@@ -52,14 +53,17 @@ def _shade_faults(axis, result):
         axis.axvspan(fault.start, end, color="tab:red", alpha=0.08, lw=0)
 
 
-def plot_states(result, ax=None, title=None, detection_time=None):
-    """Six panels: each state's deviation from trim against every observer's estimate."""
+def plot_states(result, ax=None, title=None, detection_time=None, observers=None):
+    """Six panels: each state's deviation from trim against the estimates of ``observers``
+    (names; default the first observer, the detector)."""
     fig, axes = _axes(ax, 6, title)
     deviation = np.degrees(result.x_deviation)
     for j, axis in enumerate(axes[:6]):
         label, unit = STATE_LABELS[j]
         axis.plot(result.t, deviation[:, j], color="black", label="true")
-        for k, (name, obs) in enumerate(result.observers.items()):
+        names = list(result.observers)[:1] if observers is None else list(observers)
+        for k, name in enumerate(names):
+            obs = result.observers[name]
             axis.plot(result.t, np.degrees(obs.xhat[:, j]), linestyle=_ESTIMATE_STYLES[k % 4],
                       label=f"{name} estimate")
         _shade_faults(axis, result)
@@ -86,3 +90,69 @@ def plot_inputs(result, ax=None, title=None):
         axis.set_xlabel("time [s]")
     axes[0].legend(loc="best")
     return axes
+
+
+def plot_residual(diagnosis, ax=None, result=None):
+    """Evaluated residual against its threshold, with the alarm."""
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        style()
+        _, ax = plt.subplots(figsize=(10, 2.6))
+    ax.semilogy(diagnosis.t, np.maximum(diagnosis.residual, 1e-12), color="black",
+                label="residual (RMS of injection)")
+    ax.semilogy(diagnosis.t, diagnosis.threshold, color="tab:orange", linestyle="--",
+                label="threshold")
+    if result is not None:
+        _shade_faults(ax, result)
+    if diagnosis.detected:
+        ax.axvline(diagnosis.detection_time, color="tab:red", linestyle="--", lw=1,
+                   label=f"alarm {diagnosis.detection_time:.3f} s")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("residual [-]")
+    ax.legend(loc="upper right")
+    return ax
+
+
+def plot_fault_estimate(result, observer: str, column: int, actuator: int, ax=None):
+    """Reconstructed fault ``g_hat`` of one observer column against the true ``g = u - u_c``."""
+    obs = result.observers[observer]
+    ax.plot(result.t, np.degrees(result.u[:, actuator - 1] - result.u_c[:, actuator - 1]),
+            color="black", label=f"true $g_{actuator}$")
+    ax.plot(result.t, np.degrees(obs.fault_estimate[:, column]), color="tab:green",
+            linestyle="--", label=rf"$\hat g$ ({observer})")
+    _shade_faults(ax, result)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"fault on actuator {actuator} [deg]")
+    ax.legend(loc="best")
+    return ax
+
+
+def figure_run(result, diagnosis, path, title=None):
+    """One figure per run: states with estimates, the residual and threshold, the inputs.
+
+    Written to ``path`` (PNG). The same layout serves the CLI and the paper study.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    style()
+    rows = 6 if diagnosis is not None else 5
+    fig = plt.figure(figsize=(11, 2.05 * rows + 0.8))
+    grid = fig.add_gridspec(rows, 2)
+    states = np.array([fig.add_subplot(grid[i // 2, i % 2]) for i in range(6)])
+    plot_states(result, ax=states, detection_time=diagnosis.detection_time
+                if diagnosis is not None and diagnosis.detected else None)
+    offset = 3
+    if diagnosis is not None:
+        plot_residual(diagnosis, ax=fig.add_subplot(grid[3, :]), result=result)
+        offset = 4
+    inputs = np.array([fig.add_subplot(grid[offset + i // 2, i % 2]) for i in range(4)])
+    plot_inputs(result, ax=inputs)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -276,7 +276,7 @@ def feasible_alternatives(A, B, C, D, limit: int = 4) -> list[str]:
 def design_smo(A, B, C, D=None, *, unknown_input="actuators", rho: float | None = None,
                sigma: float = 0.001, bounds: dict | None = None, solver: str | None = None,
                lv_rate: float | None = None, eps: float = 1e-6, pole_radius: float = 20.0,
-               name: str = "smo") -> SMODesign:
+               decay_rate: float | None = None, name: str = "smo") -> SMODesign:
     """Design the sliding mode observer of Section 3 for ``(A, B, C, D)``.
 
     Parameters
@@ -290,6 +290,8 @@ def design_smo(A, B, C, D=None, *, unknown_input="actuators", rho: float | None 
     lv_rate : ``a`` of ``l_v = -a I`` (default: smallest feasible power of two)
     eps : LMI strictness margin
     pole_radius : sliding poles are placed in the disk ``|s| <= pole_radius`` [rad/s]
+    decay_rate : and left of ``Re s = -decay_rate`` (default: 0.5 rad/s, or half the slowest
+        invariant zero). A weakly observable mode needs large gains to be moved far.
 
     Raises
     ------
@@ -341,7 +343,10 @@ def design_smo(A, B, C, D=None, *, unknown_input="actuators", rho: float | None 
     A11, A12, A21, A22 = form.blocks()
     D1, D2 = D_bar_res[:k], D_bar_res[k:]
     # decay of the sliding motion: 0.5 rad/s, or half the slowest fixed (invariant) zero's
-    decay = 0.5 if zeros.size == 0 else min(0.5, 0.5 * float(np.min(-zeros.real)))
+    if decay_rate is None:
+        decay = 0.5 if zeros.size == 0 else min(0.5, 0.5 * float(np.min(-zeros.real)))
+    else:
+        decay = float(decay_rate)
     lmi: LMISolution = solve_sliding_lmi(A11, A21, D1, D2, form.N_E, solver=solver, eps=eps,
                                          lv_rate=lv_rate, pole_radius=pole_radius,
                                          decay_rate=decay)

@@ -141,18 +141,31 @@ class Simulator:
         rng = np.random.default_rng(scenario.seed)
         return rng.standard_normal((max(steps, 1), p)) * std
 
+    @property
+    def max_step(self) -> float:
+        """The largest step the observers allow (see :func:`smofdi.design.smo.step_limit`);
+        :meth:`run` shortens a scenario's ``dt`` to it."""
+        from ..design.smo import step_limit
+
+        return min([step_limit(f) for f in self._forms], default=np.inf)
+
     def initial_state(self, scenario: Scenario) -> np.ndarray:
-        x0 = np.asarray(self.trim.x, float) + np.asarray(scenario.initial_state)
-        parts = [x0]
+        """Plant at trim + the scenario's deviation; observers start from the first
+        measurement (``x_hat(0) = C^+ y(0)``: measured states known, the others at trim)."""
+        deviation = np.asarray(scenario.initial_state, float)
+        parts = [np.asarray(self.trim.x, float) + deviation]
         if self.limits.time_constant > 0:
             parts.append(np.zeros(N_INPUTS))
-        parts += [np.zeros(f.nz) for f in self._forms]
+        y0 = self.C @ deviation
+        for f in self._forms:
+            xhat0 = np.linalg.pinv(f.C) @ y0 - f.Hy @ y0
+            parts.append(np.linalg.lstsq(f.Hz, xhat0, rcond=None)[0])
         return np.concatenate(parts)
 
     # ------------------------------------------------------------------ running
     def run(self, scenario: Scenario) -> SimulationResult:
         """Integrate one scenario with fixed-step RK4 in the compiled kernel."""
-        t_grid = scenario.time_grid()
+        t_grid = scenario.time_grid(self.max_step)
         steps = t_grid.size - 1
         every = int(scenario.record_every)
         count = steps // every + 2
@@ -231,7 +244,7 @@ class Simulator:
         """
         model: HSVModel = self.model
         x_trim, u_trim = np.asarray(self.trim.x, float), np.asarray(self.trim.u, float)
-        grid = scenario.time_grid()
+        grid = scenario.time_grid(self.max_step)
         noise = self._noise(scenario, grid.size - 1)
         times = grid[::scenario.record_every] if times is None else np.asarray(times, float)
         if times[-1] != grid[-1] and times is not None and times.size and times[-1] < grid[-1]:

@@ -135,7 +135,8 @@ class Scenario:
     Attributes
     ----------
     duration : float  [s]
-    dt : float  largest integration step [s]; steps land exactly on fault and manoeuvre times
+    dt : float  largest integration step [s]; steps land exactly on fault and manoeuvre times,
+        and a simulator shortens it to its observers' chattering-free step
     faults : tuple of Fault
     initial_state : (6,) deviation of the plant from trim at t = 0
     uncertainty : Uncertainty  (through the simulator's D matrix)
@@ -188,11 +189,13 @@ class Scenario:
             times.update(component.switch_times)
         return np.array(sorted(t for t in times if 0.0 <= t <= self.duration))
 
-    def time_grid(self) -> np.ndarray:
-        """Step times: uniform between breakpoints, no step longer than ``dt``."""
+    def time_grid(self, max_step: float = math.inf) -> np.ndarray:
+        """Step times: uniform between breakpoints, no step longer than ``dt`` (or
+        ``max_step``, the observers' step rule, when shorter)."""
         points = self.breakpoints()
+        dt = min(self.dt, max_step)
         pieces = [points[:1]]
         for a, b in zip(points[:-1], points[1:], strict=True):
-            steps = max(1, math.ceil((b - a) / self.dt - 1e-9))
+            steps = max(1, math.ceil((b - a) / dt - 1e-9))
             pieces.append(np.linspace(a, b, steps + 1)[1:])
         return np.concatenate(pieces)

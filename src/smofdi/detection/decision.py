@@ -1,0 +1,100 @@
+"""Thresholds and decision logic: fixed, calibrated, adaptive; persistence and latching."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Threshold", "Alarm", "decide", "calibrate_threshold", "command_activity"]
+
+
+def command_activity(t: np.ndarray, u_c: np.ndarray, window: float) -> np.ndarray:
+    """Moving RMS of ``||u_c||`` [rad]: how hard the actuators are being asked to work."""
+    from .residuals import moving_rms
+
+    return moving_rms(t, np.linalg.norm(u_c, axis=1), window)
+
+
+@dataclass(frozen=True)
+class Threshold:
+    """``J_th(t) = level * (1 + activity(t) / reference)``; ``reference = inf`` is fixed.
+
+    The adaptive form scales the threshold with the commanded input, so that a PLOE fault,
+    whose signature is proportional to ``u_c``, is judged against what the actuator was asked
+    to do, and manoeuvres do not raise false alarms.
+    """
+
+    level: float
+    reference: float = np.inf
+
+    @property
+    def adaptive(self) -> bool:
+        return np.isfinite(self.reference)
+
+    def values(self, activity: np.ndarray) -> np.ndarray:
+        if not self.adaptive:
+            return np.full(np.shape(activity), self.level)
+        return self.level * (1.0 + np.asarray(activity) / self.reference)
+
+
+@dataclass(frozen=True)
+class Alarm:
+    """A raised alarm: when, on which residual, with what value against the threshold.
+
+    ``time`` is the decision time (after the persistence); ``onset`` the first sample of the
+    crossing that raised it.
+    """
+
+    time: float
+    onset: float
+    residual: str
+    value: float
+    threshold: float
+
+
+def decide(t: np.ndarray, evaluated: np.ndarray, threshold: np.ndarray, *, residual: str,
+           arming_time: float = 0.0, persistence: float = 0.0, latch: bool = True
+           ) -> list[Alarm]:
+    """Alarms where ``evaluated > threshold`` holds for at least ``persistence`` seconds,
+    ignoring ``t < arming_time`` (the observer's start-up transient).
+
+    With ``latch`` only the first alarm is returned; otherwise one alarm per crossing.
+    """
+    above = (evaluated > threshold) & (t >= arming_time)
+    alarms = []
+    k, n = 0, t.size
+    while k < n:
+        if not above[k]:
+            k += 1
+            continue
+        start = k
+        while k < n and above[k] and t[k] - t[start] < persistence:
+            k += 1
+        if k < n and above[k]:
+            alarms.append(Alarm(float(t[k]), float(t[start]), residual, float(evaluated[k]),
+                                float(threshold[k])))
+            if latch:
+                break
+            while k < n and above[k]:
+                k += 1
+        # else the crossing ended before the persistence: no alarm, keep scanning
+    return alarms
+
+
+def calibrate_threshold(peaks: np.ndarray, false_alarm_rate: float, margin: float = 1.2,
+                        reference: float = np.inf) -> Threshold:
+    """Threshold from the peak (normalised) residual of fault-free runs.
+
+    ``peaks`` holds, for each fault-free run, ``max_t r(t) / (1 + activity(t)/reference)``
+    after the arming time. The level is the ``1 - false_alarm_rate`` quantile of the peaks
+    times ``margin``; with ``false_alarm_rate`` below ``1 / len(peaks)`` it is the largest
+    peak times ``margin``.
+    """
+    peaks = np.asarray(peaks, float)
+    if peaks.size == 0 or not np.all(np.isfinite(peaks)):
+        raise ValueError("calibration needs finite peak residuals from at least one run")
+    if not 0.0 <= false_alarm_rate < 1.0:
+        raise ValueError(f"false_alarm_rate must lie in [0, 1), got {false_alarm_rate}")
+    quantile = np.quantile(peaks, 1.0 - false_alarm_rate, method="higher")
+    return Threshold(level=float(quantile * margin), reference=reference)

@@ -1,0 +1,50 @@
+"""Isolation by a bank of observers, each with one actuator column as its unknown input.
+
+With the fault on actuator ``i``, observer ``i`` explains the injection with its own column,
+so its unmatched residual ``||(I - E2 W) nu||`` stays small while the others' grow. The
+isolated actuator is the observer with the smallest mean unmatched residual over a window
+after the alarm; the confidence is ``1 - r_min / r_second``. Actuators whose residuals are
+within a factor ``ambiguity`` of the smallest form the candidate set (two surfaces with the
+same effect, such as the winged-cone's two half-rudders, cannot be told apart by any
+observer and always appear together).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .residuals import unmatched_residual
+
+__all__ = ["Isolation", "isolate"]
+
+
+@dataclass(frozen=True)
+class Isolation:
+    actuator: int | None
+    confidence: float
+    candidates: tuple[int, ...]
+    residuals: dict[int, float]
+
+    def to_dict(self) -> dict:
+        return {"actuator": self.actuator, "confidence": self.confidence,
+                "candidates": list(self.candidates),
+                "residuals": {str(k): v for k, v in self.residuals.items()}}
+
+
+def isolate(t: np.ndarray, results: dict[int, object], designs: dict[int, object],
+            start: float, window: float, ambiguity: float = 1.5) -> Isolation:
+    """Isolate from the bank's observer results (keyed by actuator number)."""
+    inside = (t >= start) & (t <= start + window)
+    if not np.any(inside):
+        return Isolation(None, 0.0, (), {})
+    scores = {i: float(np.mean(unmatched_residual(results[i], designs[i])[inside]))
+              for i in results}
+    ranked = sorted(scores, key=scores.get)
+    best = ranked[0]
+    r_min = scores[best]
+    confidence = 1.0 - r_min / scores[ranked[1]] if len(ranked) > 1 and scores[ranked[1]] > 0 \
+        else 1.0
+    candidates = tuple(sorted(i for i in ranked if scores[i] <= ambiguity * r_min + 1e-15))
+    return Isolation(best, float(confidence), candidates, scores)

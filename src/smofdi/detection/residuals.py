@@ -1,0 +1,89 @@
+"""Residual signals from observer outputs, and their evaluation over time.
+
+All functions take time-first arrays: ``t`` (T,), signals (T,) or (T, k).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["injection_residual", "unmatched_residual", "output_residual", "moving_rms",
+           "low_pass", "evaluate", "EVALUATIONS", "uncertainty_columns"]
+
+EVALUATIONS = ("norm", "rms", "filter")
+
+
+def uncertainty_columns(design) -> np.ndarray:
+    """Indices of the fault-estimate columns that reconstruct ``eta`` (not actuators)."""
+    q = design.E.shape[1]
+    return np.arange(len(design.unknown_input.actuators), q)
+
+
+def _E2(design) -> np.ndarray:
+    k = design.A.shape[0] - design.C.shape[0]
+    return np.asarray(design.E_bar)[k:]
+
+
+def injection_residual(observer, design) -> np.ndarray:
+    """``||nu - E2_eta g_hat_eta||``: the equivalent output injection less the part that the
+    design attributes to the uncertainty ``eta`` (all of ``nu`` when ``eta`` is not an unknown
+    input). Zero in the ideal fault-free case; a fault on any actuator raises it."""
+    columns = uncertainty_columns(design)
+    nu = observer.nu
+    if columns.size:
+        nu = nu - observer.fault_estimate[:, columns] @ _E2(design)[:, columns].T
+    return np.linalg.norm(nu, axis=1)
+
+
+def unmatched_residual(observer, design) -> np.ndarray:
+    """``||(I - E2 W) nu||``: the part of the injection outside the span of the design's
+    unknown inputs. Small when the fault enters through the design's own columns, which is
+    what isolation by a bank of observers reads."""
+    return np.linalg.norm(observer.nu - observer.fault_estimate @ _E2(design).T, axis=1)
+
+
+def output_residual(observer) -> np.ndarray:
+    """``||e_y||``, the output estimation error."""
+    return np.linalg.norm(observer.e_y, axis=1)
+
+
+def _window_sums(t, values, window):
+    dt = np.diff(t, prepend=t[0])
+    area = np.cumsum(values * dt)
+    start = np.searchsorted(t, t - window, side="left")
+    span = t - t[start]
+    total = area - area[start]
+    return np.where(span > 0, total / np.where(span > 0, span, 1.0), values)
+
+
+def moving_rms(t: np.ndarray, signal: np.ndarray, window: float) -> np.ndarray:
+    """Root mean square over the trailing window ``[t - window, t]`` (time-weighted)."""
+    if window <= 0:
+        raise ValueError(f"window must be positive, got {window}")
+    return np.sqrt(np.maximum(_window_sums(t, np.asarray(signal, float) ** 2, window), 0.0))
+
+
+def low_pass(t: np.ndarray, signal: np.ndarray, time_constant: float) -> np.ndarray:
+    """First-order filter ``tau J' = r - J``, exact for a signal held over each step."""
+    if time_constant <= 0:
+        raise ValueError(f"time_constant must be positive, got {time_constant}")
+    signal = np.asarray(signal, float)
+    out = np.empty_like(signal)
+    out[0] = signal[0]
+    decay = np.exp(-np.diff(t) / time_constant)
+    for k in range(1, signal.size):
+        out[k] = decay[k - 1] * out[k - 1] + (1.0 - decay[k - 1]) * signal[k]
+    return out
+
+
+def evaluate(t: np.ndarray, signal: np.ndarray, method: str = "rms", window: float = 0.05
+             ) -> np.ndarray:
+    """Residual evaluation function: ``norm`` (instantaneous), ``rms`` (moving window) or
+    ``filter`` (first-order, time constant ``window``)."""
+    if method == "norm":
+        return np.abs(np.asarray(signal, float))
+    if method == "rms":
+        return moving_rms(t, signal, window)
+    if method == "filter":
+        return low_pass(t, np.abs(signal), window)
+    raise ValueError(f"unknown evaluation {method!r}; choose one of {EVALUATIONS}")

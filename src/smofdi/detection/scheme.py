@@ -1,0 +1,191 @@
+"""A complete fault detection, isolation and estimation scheme around the SMO.
+
+* **Detection**: the detector observer's injection residual (:func:`injection_residual`),
+  evaluated by a moving RMS, against a threshold calibrated on fault-free runs (fixed or
+  adaptive to the command), with persistence and latching.
+* **Isolation**: a bank of observers, one per actuator (:mod:`smofdi.detection.isolation`).
+* **Estimation**: least squares of the isolated observer's reconstruction against the
+  command (:mod:`smofdi.detection.estimation`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from ..design.smo import SMODesign, design_smo, feasible_alternatives
+from .decision import Alarm, Threshold, calibrate_threshold, command_activity, decide
+from .estimation import FaultEstimate, estimate_fault
+from .isolation import Isolation, isolate
+from .metrics import RunMetrics, run_metrics
+from .residuals import evaluate, injection_residual
+
+__all__ = ["DetectorSettings", "Diagnosis", "FDIScheme", "build_scheme", "DETECTOR_BOUNDS"]
+
+#: Bounds of eq. (24) for the HSV observers: faults (with the loop's reaction) up to 0.1 rad.
+DETECTOR_BOUNDS = {"tau": 0.1, "kappa": 0.01, "Theta": 0.01, "rho0": 0.01}
+
+
+@dataclass(frozen=True)
+class DetectorSettings:
+    """Decision settings (times in s).
+
+    evaluation, window : residual evaluation (``rms`` over 0.05 s)
+    arming_time : alarms are ignored before it (observer start-up transient)
+    persistence : the threshold must be exceeded this long
+    latch : keep the first alarm only
+    isolation_window, estimation_window : after the alarm
+    activity_window : RMS window of the command for the adaptive threshold
+    """
+
+    evaluation: str = "rms"
+    window: float = 0.05
+    arming_time: float = 2.0
+    persistence: float = 0.01
+    latch: bool = True
+    isolation_window: float = 0.5
+    estimation_window: float = 2.0
+    activity_window: float = 0.5
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    """What the scheme concluded about one run.
+
+    t, residual, threshold : (T,) evaluated residual and threshold
+    alarms : list of Alarm (one when latching)
+    isolation : Isolation or None
+    estimate : FaultEstimate or None
+    """
+
+    t: np.ndarray
+    residual: np.ndarray
+    threshold: np.ndarray
+    alarms: list[Alarm]
+    isolation: Isolation | None
+    estimate: FaultEstimate | None
+
+    @property
+    def detected(self) -> bool:
+        return bool(self.alarms)
+
+    @property
+    def detection_time(self) -> float | None:
+        return self.alarms[0].time if self.alarms else None
+
+    def metrics(self, faults) -> RunMetrics:
+        iso = self.isolation
+        return run_metrics(faults, self.detection_time, iso.actuator if iso else None,
+                           iso.candidates if iso and iso.confidence < 0.2 else (),
+                           self.estimate)
+
+    def to_dict(self, faults=()) -> dict:
+        m = self.metrics(faults)
+        return {
+            "detected": self.detected,
+            "detection_time": self.detection_time,
+            "isolated_actuator": self.isolation.actuator if self.isolation else None,
+            "isolation": self.isolation.to_dict() if self.isolation else None,
+            "fault_kind": self.estimate.kind if self.estimate else None,
+            "estimate": self.estimate.to_dict() if self.estimate else {},
+            "false_alarm": m.false_alarm,
+            "alarm": vars(self.alarms[0]) if self.alarms else None,
+        }
+
+
+@dataclass(frozen=True)
+class FDIScheme:
+    """Detector observer + isolation bank + settings (+ a calibrated threshold)."""
+
+    detector: SMODesign
+    bank: dict[int, SMODesign]
+    settings: DetectorSettings = field(default_factory=DetectorSettings)
+    threshold: Threshold | None = None
+
+    def observers(self) -> list[SMODesign]:
+        return [self.detector] + [self.bank[i] for i in sorted(self.bank)]
+
+    def evaluate(self, result) -> tuple[np.ndarray, np.ndarray]:
+        """``(evaluated residual, command activity)`` of a run, time first."""
+        s = self.settings
+        raw = injection_residual(result.observers[self.detector.name], self.detector)
+        return (evaluate(result.t, raw, s.evaluation, s.window),
+                command_activity(result.t, result.u_c, s.activity_window))
+
+    def diagnose(self, result) -> Diagnosis:
+        """Detect, isolate and estimate from one simulation result."""
+        if self.threshold is None:
+            raise ValueError("the scheme has no threshold: call calibrate() first or give one")
+        s = self.settings
+        t = result.t
+        residual, activity = self.evaluate(result)
+        threshold = self.threshold.values(activity)
+        alarms = decide(t, residual, threshold, residual=f"{self.detector.name}.injection",
+                        arming_time=s.arming_time, persistence=s.persistence, latch=s.latch)
+        isolation = estimate = None
+        if alarms and self.bank:
+            start = alarms[0].time
+            results = {i: result.observers[d.name] for i, d in self.bank.items()}
+            isolation = isolate(t, results, self.bank, start, s.isolation_window)
+            if isolation.actuator is not None:
+                i = isolation.actuator
+                inside = (t >= start) & (t <= start + s.estimation_window)
+                estimate = estimate_fault(results[i].fault_estimate[inside, 0],
+                                          result.u_c[inside, i - 1])
+        return Diagnosis(t, residual, threshold, alarms, isolation, estimate)
+
+    def peak(self, result, reference: float = np.inf) -> float:
+        """Largest normalised residual after the arming time (for calibration)."""
+        residual, activity = self.evaluate(result)
+        armed = result.t >= self.settings.arming_time
+        return float(np.max(residual[armed] / (1.0 + activity[armed] / reference)))
+
+    def calibrate(self, results, false_alarm_rate: float = 0.01, margin: float = 1.5,
+                  adaptive: bool = True, reference: float = 0.01) -> FDIScheme:
+        """A copy with a threshold calibrated on fault-free ``results``.
+
+        ``reference`` [rad] is the command RMS at which the adaptive threshold doubles.
+        """
+        results = [r for r in results if r.status.value == "completed"]
+        if not results:
+            raise ValueError("calibration needs at least one completed fault-free run")
+        if any(r.scenario is not None and r.scenario.faults for r in results):
+            raise ValueError("calibration runs must be fault-free")
+        ref = reference if adaptive else np.inf
+        peaks = [self.peak(r, ref) for r in results]
+        return replace(self, threshold=calibrate_threshold(peaks, false_alarm_rate, margin, ref))
+
+
+def _choose_detector_input(A, B, C, D) -> str:
+    options = feasible_alternatives(A, B, C, D, limit=64)
+    with_eta = [o for o in options if "uncertainty" in o]
+    if not with_eta and not options:
+        raise ValueError("no unknown-input choice meets the observer conditions")
+    return (with_eta or options)[0]
+
+
+def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
+                 settings: DetectorSettings | None = None, detector_input: str | None = None,
+                 solver: str | None = None) -> FDIScheme:
+    """The scheme for a linear design model (``A, B, C, D`` attributes).
+
+    The detector takes the largest feasible unknown-input set that includes ``eta`` (the
+    paper's all-actuator choice fails the conditions on the shipped models); the bank has one
+    observer per actuator with ``actuators:i+uncertainty`` (or ``actuators:i``) where feasible.
+    """
+    A, B, C, D = linear.A, linear.B, linear.C, linear.D
+    bounds = {**DETECTOR_BOUNDS, **(bounds or {})}
+    spec = detector_input or _choose_detector_input(A, B, C, D)
+    detector = design_smo(A, B, C, D, unknown_input=spec, sigma=sigma, bounds=bounds,
+                          solver=solver, name="smo")
+    bank = {}
+    for i in range(1, B.shape[1] + 1):
+        for candidate in (f"actuators:{i}+uncertainty", f"actuators:{i}"):
+            try:
+                bank[i] = design_smo(A, B, C, D, unknown_input=candidate, sigma=sigma,
+                                     bounds=bounds, solver=solver, name=f"smo_{i}")
+                break
+            except ValueError:
+                continue
+    return FDIScheme(detector, bank, settings or DetectorSettings())
