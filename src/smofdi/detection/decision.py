@@ -69,7 +69,7 @@ def decide(t: np.ndarray, evaluated: np.ndarray, threshold: np.ndarray, *, resid
             k += 1
             continue
         start = k
-        while k < n and above[k] and t[k] - t[start] < persistence:
+        while k < n and above[k] and t[k] - t[start] < persistence - 1e-12:
             k += 1
         if k < n and above[k]:
             alarms.append(Alarm(float(t[k]), float(t[start]), residual, float(evaluated[k]),

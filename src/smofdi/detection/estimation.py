@@ -48,6 +48,8 @@ def estimate_fault(g_hat: np.ndarray, u_c: np.ndarray) -> FaultEstimate:
     if n < 3:
         return FaultEstimate("unknown", np.nan, np.inf, np.nan, np.inf, n)
     X = np.column_stack([u_c, np.ones(n)])
+    if np.std(u_c) <= 1e-9 or np.linalg.cond(X) > 1e8:  # lambda and f cannot be separated
+        return FaultEstimate("unknown", np.nan, np.inf, float(np.mean(g_hat)), np.inf, n)
     coef, *_ = np.linalg.lstsq(X, g_hat, rcond=None)
     residual = g_hat - X @ coef
     dof = max(n - 2, 1)

@@ -1,0 +1,60 @@
+"""The command line: JSON contracts and one-line errors."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "smofdi.cli", *args], capture_output=True,
+                          text=True)
+
+
+def test_trim_and_linearize_json():
+    done = run("trim", "--json")
+    assert done.returncode == 0, done.stderr
+    trim = json.loads(done.stdout)
+    assert set(trim) >= {"x", "u", "residual", "mach", "altitude"}
+    assert trim["residual"] <= 1e-9 and len(trim["x"]) == 6 and len(trim["u"]) == 4
+    done = run("linearize", "--aero", "paper-lsq", "--json")
+    lin = json.loads(done.stdout)
+    assert set(lin) >= {"A", "B", "C", "D", "x_trim", "u_trim"}
+    assert len(lin["A"]) == 6 and len(lin["B"][0]) == 4 and len(lin["C"]) == 4
+
+
+def test_readable_tables_without_json():
+    done = run("trim")
+    assert done.returncode == 0 and "alpha" in done.stdout and "scaled residual" in done.stdout
+
+
+@pytest.mark.parametrize("args, reason", [
+    (("trim", "--mach", "40"), "outside the valid range"),
+    (("trim", "--aero", "no-such-set"), "no shipped aero file"),
+    (("trim", "--altitude", "60000"), "no trim"),
+    (("simulate", "--fault", "stuck:7:0.006:5:10"), "out of range"),
+    (("simulate", "--fault", "ploe:2:1.4:5:10"), "[0, 1]"),
+    (("simulate", "--fault", "stuck:1:0.006:30:40", "--duration", "5"), "after the end"),
+])
+def test_bad_options_exit_non_zero_with_a_one_line_reason(args, reason):
+    done = run(*args)
+    assert done.returncode == 2
+    lines = [line for line in done.stderr.strip().splitlines() if "error" in line]
+    assert len(lines) == 1 and reason in lines[0]
+
+
+def test_simulate_json_reports_detection(tmp_path):
+    plot = tmp_path / "run.png"
+    done = run("simulate", "--fault", "stuck:1:0.006:5:10", "--duration", "8",
+               "--x0", "0.01,-0.01,0.01,0.005,0,0", "--calibration-runs", "8", "--json",
+               "--plot", str(plot))
+    assert done.returncode == 0, done.stderr
+    payload = json.loads(done.stdout)
+    for key in ("status", "t_final", "x_final", "detected", "detection_time",
+                "isolated_actuator", "fault_kind", "estimate", "false_alarm"):
+        assert key in payload
+    assert payload["status"] == "completed" and payload["t_final"] == pytest.approx(8.0)
+    assert payload["detected"] and 5.0 <= payload["detection_time"] <= 5.1
+    assert payload["isolated_actuator"] == 1 and payload["false_alarm"] is False
+    assert plot.stat().st_size > 10_000

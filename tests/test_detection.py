@@ -1,0 +1,183 @@
+"""Residuals, thresholds, decisions, isolation, estimation and metrics (issue: FDI)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from smofdi.detection import (
+    Threshold,
+    calibrate_threshold,
+    decide,
+    estimate_fault,
+    moving_rms,
+    run_metrics,
+    summarise,
+)
+from smofdi.detection.residuals import low_pass
+from smofdi.faults import PLOE, Stuck
+from smofdi.simulation import Scenario
+from smofdi.study import calibrated_scheme, random_initial_state
+
+X0 = (0.01, -0.01, 0.01, 0.005, 0.005, 0.005)
+
+
+# ---------------------------------------------------------------- evaluation functions
+def test_moving_rms_of_a_sine_over_whole_periods_is_amplitude_over_root_two():
+    t = np.linspace(0.0, 10.0, 10001)
+    r = moving_rms(t, 3.0 * np.sin(2 * np.pi * t), window=2.0)
+    np.testing.assert_allclose(r[t >= 2.0], 3.0 / math.sqrt(2.0), rtol=2e-3)
+    np.testing.assert_allclose(moving_rms(t, np.full(t.size, -2.0), 0.5)[1:], 2.0, rtol=1e-12)
+
+
+def test_low_pass_step_response_is_one_minus_exponential():
+    t = np.linspace(0.0, 2.0, 2001)
+    step = np.ones_like(t)
+    step[0] = 0.0
+    np.testing.assert_allclose(low_pass(t, step, 0.3), 1.0 - np.exp(-t / 0.3), atol=1e-12)
+
+
+# ---------------------------------------------------------------- decisions
+def test_decision_honours_arming_persistence_and_latching():
+    t = np.arange(0.0, 10.0, 0.01)
+    r = np.zeros_like(t)
+    r[(t >= 0.5) & (t < 0.8)] = 5.0  # during the arming time: ignored
+    r[(t >= 3.0) & (t < 3.03)] = 5.0  # too short for the persistence: ignored
+    r[(t >= 6.0) & (t < 6.5)] = 5.0  # raises
+    r[(t >= 8.0) & (t < 9.0)] = 5.0  # a second crossing
+    threshold = np.ones_like(t)
+    alarms = decide(t, r, threshold, residual="r", arming_time=1.0, persistence=0.05)
+    assert len(alarms) == 1
+    assert alarms[0].onset == pytest.approx(6.0) and alarms[0].time == pytest.approx(6.05)
+    assert alarms[0].residual == "r" and alarms[0].value == 5.0 and alarms[0].threshold == 1.0
+    all_alarms = decide(t, r, threshold, residual="r", arming_time=1.0, persistence=0.05,
+                        latch=False)
+    assert [a.onset for a in all_alarms] == pytest.approx([6.0, 8.0])
+
+
+def test_adaptive_threshold_scales_with_the_command():
+    threshold = Threshold(level=0.01, reference=0.02)
+    np.testing.assert_allclose(threshold.values(np.array([0.0, 0.02, 0.04])), [0.01, 0.02, 0.03])
+    assert not Threshold(0.01).adaptive
+    np.testing.assert_allclose(Threshold(0.01).values(np.ones(3)), 0.01)
+
+
+def test_calibration_takes_the_quantile_of_peaks_times_the_margin():
+    peaks = np.arange(1.0, 101.0)
+    assert calibrate_threshold(peaks, 0.1, margin=1.0).level == 91.0
+    assert calibrate_threshold(peaks, 0.0, margin=1.5).level == 150.0
+    with pytest.raises(ValueError):
+        calibrate_threshold([], 0.01)
+
+
+# ---------------------------------------------------------------- estimation
+@pytest.mark.parametrize("lam, offset, kind", [(0.2, 0.0, "ploe"), (0.0, 0.006, "stuck"),
+                                               (1.0, 0.004, "bias")])
+def test_estimation_recovers_lambda_and_offset(lam, offset, kind):
+    rng = np.random.default_rng(3)
+    u_c = 0.01 * np.sin(np.linspace(0, 12, 600))
+    g = (lam - 1.0) * u_c + offset + rng.normal(0, 1e-5, u_c.size)
+    estimate = estimate_fault(g, u_c)
+    assert estimate.kind == kind
+    assert abs(estimate.lam - lam) <= 4 * estimate.lam_std + 1e-12
+    assert abs(estimate.offset - offset) <= 4 * estimate.offset_std + 1e-12
+    assert estimate.lam_std < 0.01
+
+
+def test_estimation_refuses_to_separate_lambda_from_a_flat_command():
+    u_c = np.full(200, 1e-3)
+    assert estimate_fault(-0.8 * u_c, u_c).kind == "unknown"
+
+
+# ---------------------------------------------------------------- metrics
+def test_run_metrics_on_known_cases():
+    fault = Stuck(2, 5.0, 10.0, value=0.006)
+    m = run_metrics([fault], 5.04, isolated=2)
+    assert m.detected and not m.false_alarm and not m.missed
+    assert m.delay == pytest.approx(0.04) and m.correct_isolation
+    early = run_metrics([fault], 3.0, isolated=2)
+    assert early.false_alarm and early.missed and early.delay is None
+    missed = run_metrics([fault], None)
+    assert missed.missed and not missed.false_alarm
+    clean = run_metrics([], None)
+    assert not clean.false_alarm and not clean.faulty
+    assert run_metrics([], 7.0).false_alarm
+    wrong = run_metrics([fault], 5.1, isolated=1)
+    assert wrong.correct_isolation is False
+    ambiguous = run_metrics([Stuck(4, 5.0, 10.0, value=0.006)], 5.1, isolated=3,
+                            candidates=(3, 4))
+    assert ambiguous.correct_isolation
+
+
+def test_summary_statistics_on_known_cases():
+    fault = PLOE(2, 5.0, 10.0, effectiveness=0.2)
+    metrics = [run_metrics([fault], 5.1, 2), run_metrics([fault], 5.3, 1),
+               run_metrics([fault], None), run_metrics([], None), run_metrics([], 2.0)]
+    s = summarise(metrics)
+    assert s["runs"] == 5 and s["faulty_runs"] == 3 and s["fault_free_runs"] == 2
+    assert s["detection_probability"] == pytest.approx(2 / 3)
+    assert s["missed_detection_rate"] == pytest.approx(1 / 3)
+    assert s["false_alarm_rate"] == pytest.approx(1 / 5)
+    assert s["delay_mean"] == pytest.approx(0.2) and s["delay_max"] == pytest.approx(0.3)
+    assert s["isolation_accuracy"] == pytest.approx(0.5)
+
+
+# ---------------------------------------------------------------- the HSV scheme
+@pytest.fixture(scope="module")
+def calibrated(loop):
+    return calibrated_scheme(loop, runs=40, rng=np.random.default_rng(101))
+
+
+def test_calibrated_threshold_meets_its_false_alarm_target_on_fresh_runs(calibrated):
+    scheme, simulator = calibrated
+    rng = np.random.default_rng(202)  # fresh draws, not the calibration's
+    runs = simulator.run_batch([Scenario(duration=20.0, dt=0.01,
+                                         initial_state=random_initial_state(rng))
+                                for _ in range(100)])
+    alarms = sum(scheme.diagnose(r).detected for r in runs)
+    # target 1 %: with 100 runs, 3 or more alarms would reject it at the 5 % level
+    assert alarms <= 2
+
+
+@pytest.mark.parametrize("actuator", [1, 2, 3, 4])
+def test_paper_stuck_faults_are_detected_fast_and_isolated(calibrated, actuator):
+    scheme, simulator = calibrated
+    fault = Stuck(actuator, 5.0, 10.0, value=0.006)
+    result = simulator.run(Scenario(duration=20.0, dt=0.01, faults=(fault,), initial_state=X0))
+    diagnosis = scheme.diagnose(result)
+    metrics = diagnosis.metrics([fault])
+    assert metrics.detected and 0.0 <= metrics.delay <= 0.1
+    isolation = diagnosis.isolation
+    if actuator <= 2:
+        assert isolation.actuator == actuator and isolation.confidence > 0.5
+    else:  # the two half-rudders have the same column of B: isolated to the pair
+        assert isolation.candidates == (3, 4)
+    assert diagnosis.estimate.kind == "stuck"
+    assert diagnosis.estimate.offset == pytest.approx(0.006, abs=0.002)
+
+
+def test_no_alarm_in_the_fault_free_paper_run(calibrated):
+    scheme, simulator = calibrated
+    result = simulator.run(Scenario(duration=20.0, dt=0.01, initial_state=X0))
+    assert not scheme.diagnose(result).detected
+
+
+def test_large_ploe_is_detected_and_small_ploe_needs_excitation(calibrated, loop):
+    scheme, simulator = calibrated
+    for lam in (0.2, 0.4):  # the paper's 80 % and 60 % PLOE on input 2
+        fault = PLOE(2, 5.0, 10.0, effectiveness=lam)
+        d = scheme.diagnose(simulator.run(Scenario(duration=20.0, dt=0.01, faults=(fault,),
+                                                   initial_state=X0)))
+        assert d.detected and d.isolation.actuator == 2
+        assert d.estimate.lam == pytest.approx(lam, abs=0.05)
+    small = PLOE(2, 5.0, 10.0, effectiveness=0.8)  # 20 % PLOE: u_c ~ 0 at the fault time
+    d = scheme.diagnose(simulator.run(Scenario(duration=20.0, dt=0.01, faults=(small,),
+                                               initial_state=X0)))
+    assert not d.detected
+    excited, sim = calibrated_scheme(loop, runs=30, rng=np.random.default_rng(303),
+                                     maneuver="sines", scheme=scheme)
+    d = excited.diagnose(sim.run(Scenario(duration=20.0, dt=0.01, faults=(small,),
+                                          initial_state=X0, maneuver="sines")))
+    assert d.detected and d.isolation.actuator == 2
+    assert d.estimate.kind == "ploe"
+    assert d.estimate.lam == pytest.approx(0.8, abs=0.05)
