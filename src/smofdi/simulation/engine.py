@@ -35,8 +35,41 @@ __all__ = ["Simulator", "DEFAULT_BOUND"]
 DEFAULT_BOUND = np.array([5.0, 5.0, 5.0] + [math.radians(60.0)] * 3)
 
 
+class BatchRunner:
+    """``run_batch`` for anything with ``run(scenario)`` and ``failed(scenario, exc)``."""
+
+    def run_batch(self, scenarios: Iterable[Scenario], workers: int | None = None
+                  ) -> list[SimulationResult]:
+        """Run many scenarios on ``workers`` threads (default: all cores).
+
+        A run that raises is returned with status ``failed`` and the reason; the others
+        complete. The compiled kernels release the GIL, so threads run in parallel.
+        """
+        scenarios = list(scenarios)
+        workers = workers or os.cpu_count() or 1
+
+        def safe(scenario):
+            try:
+                return self.run(scenario)
+            except Exception as exc:  # a failing run is data, not a crash of the batch
+                return self.failed(scenario, exc)
+
+        if workers == 1:
+            return [safe(s) for s in scenarios]
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            return list(pool.map(safe, scenarios))
+
+    def failed(self, scenario: Scenario, exc: BaseException) -> SimulationResult:
+        n = len(scenario.initial_state)
+        p = self.C.shape[0]
+        return SimulationResult(
+            np.zeros(0), np.zeros((0, n)), np.zeros(n), np.zeros((0, p)),
+            np.zeros((0, N_INPUTS)), np.zeros((0, N_INPUTS)), np.zeros((0, 0), dtype=bool), {},
+            Status.FAILED, f"{type(exc).__name__}: {exc}", 0.0, scenario)
+
+
 @dataclass(frozen=True)
-class Simulator:
+class Simulator(BatchRunner):
     """Plant + LQR + faults + uncertainty (+ noise) + observers.
 
     Attributes
@@ -202,35 +235,6 @@ class Simulator:
             state, message = Status.COMPLETED, ""
         return SimulationResult(t, x, np.asarray(self.trim.x, float), y, uc, u, active,
                                 observers, state, message, float(t_end), scenario)
-
-    def run_batch(self, scenarios: Iterable[Scenario], workers: int | None = None
-                  ) -> list[SimulationResult]:
-        """Run many scenarios on ``workers`` threads (default: all cores).
-
-        A run that raises is returned with status ``failed`` and the reason; the others
-        complete.
-        """
-        scenarios = list(scenarios)
-        workers = workers or os.cpu_count() or 1
-
-        def safe(scenario):
-            try:
-                return self.run(scenario)
-            except Exception as exc:  # a failing run is data, not a crash of the batch
-                return self.failed(scenario, exc)
-
-        if workers == 1:
-            return [safe(s) for s in scenarios]
-        with ThreadPoolExecutor(max_workers=workers) as pool:
-            return list(pool.map(safe, scenarios))
-
-    def failed(self, scenario: Scenario, exc: BaseException) -> SimulationResult:
-        empty = np.zeros((0, N_STATES))
-        p = self.C.shape[0]
-        return SimulationResult(
-            np.zeros(0), empty, np.asarray(self.trim.x, float), np.zeros((0, p)),
-            np.zeros((0, N_INPUTS)), np.zeros((0, N_INPUTS)), np.zeros((0, 0), dtype=bool), {},
-            Status.FAILED, f"{type(exc).__name__}: {exc}", 0.0, scenario)
 
     # ------------------------------------------------------------------ reference mode
     def run_reference(self, scenario: Scenario, method: str = "Radau", rtol: float = 1e-10,

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..models.hsv import hsv_rhs
 
-__all__ = ["run_kernel", "STATUS_COMPLETED", "STATUS_DIVERGED"]
+__all__ = ["run_kernel", "observers_rhs", "STATUS_COMPLETED", "STATUS_DIVERGED"]
 
 STATUS_COMPLETED = 0
 STATUS_DIVERGED = 1
@@ -68,12 +68,60 @@ def _reference(t, rk, rs, ra, rt, rp, xref):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def observers_rhs(s, offset, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu,
+                  rec_ey):  # pragma: no cover
+    """Derivatives of every observer's state (eqs. (10)-(11) in observer form) from
+    ``s[offset:]``, given the command ``uc`` and measurement ``y``; records xhat, nu, e_y."""
+    (oF, oBu, oKy, oGn, oHz, oHy, oC, oP2, orho, osig, onz) = obs
+    n = xh.shape[0]
+    m = uc.shape[0]
+    p = y.shape[0]
+    for o in range(onz.shape[0]):
+        nz = onz[o]
+        z = s[offset:offset + nz]
+        for j in range(n):  # xhat = Hz z + Hy y
+            acc = 0.0
+            for q in range(nz):
+                acc += oHz[o, j, q] * z[q]
+            for r in range(p):
+                acc += oHy[o, j, r] * y[r]
+            xh[j] = acc
+            rec_xhat[o, j] = acc
+        for r in range(p):  # e_y = y - C xhat
+            acc = y[r]
+            for j in range(n):
+                acc -= oC[o, r, j] * xh[j]
+            ey[r] = acc
+            rec_ey[o, r] = acc
+        norm = 0.0
+        for r in range(p):
+            acc = 0.0
+            for q in range(p):
+                acc += oP2[o, r, q] * ey[q]
+            w[r] = acc
+            norm += acc * acc
+        norm = np.sqrt(norm)
+        for r in range(p):  # eq. (11), boundary layer sigma
+            nu[r] = orho[o] * w[r] / (norm + osig[o]) if orho[o] > 0.0 else 0.0
+            rec_nu[o, r] = nu[r]
+        for q in range(nz):  # eq. (10) in observer form
+            acc = 0.0
+            for qq in range(nz):
+                acc += oF[o, q, qq] * z[qq]
+            for i in range(m):
+                acc += oBu[o, q, i] * uc[i]
+            for r in range(p):
+                acc += oKy[o, q, r] * y[r] + oGn[o, q, r] * nu[r]
+            ds[offset + q] = acc
+        offset += nz
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds, rec):  # pragma: no cover
     """Closed-loop derivative ``ds``; fills ``rec`` = (u_c, u, y, xhat, nu, e_y) buffers."""
     (params, poly, gch, gidx, x_trim, u_trim, D, eta_amp, eta_freq, eta_phase) = plant
     (fk, fa, fs, fe, p1, p2, pos_limit, rate_limit, tau) = faults
     (K, C, rk, rs, ra, rt, rp) = ctrl
-    (oF, oBu, oKy, oGn, oHz, oHy, oC, oP2, orho, osig, onz) = obs
     (v, pw, cbuf, xdot, xt, xref, uc, lam, f, u_abs, y, eta, w, nu, ey, xh) = ws
     (rec_uc, rec_u, rec_y, rec_xhat, rec_nu, rec_ey) = rec
     n = x_trim.shape[0]
@@ -82,7 +130,8 @@ def _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds, rec):  # pragma: n
     has_actuator = tau > 0.0
     for j in range(n):
         xt[j] = s[j] - x_trim[j]
-    _reference(t, rk, rs, ra, rt, rp, xref)
+    # the reference switches only between steps: evaluate it just inside the current step
+    _reference(tm + (t - tm) * (1.0 - 1e-9), rk, rs, ra, rt, rp, xref)
     for i in range(m):  # u_c = -K (x~ - x_ref)
         acc = 0.0
         for j in range(n):
@@ -123,45 +172,8 @@ def _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds, rec):  # pragma: n
             acc += C[r, j] * xt[j]
         y[r] = acc
         rec_y[r] = acc
-    offset = n + (m if has_actuator else 0)
-    for o in range(onz.shape[0]):
-        nz = onz[o]
-        z = s[offset:offset + nz]
-        for j in range(n):  # xhat = Hz z + Hy y
-            acc = 0.0
-            for q in range(nz):
-                acc += oHz[o, j, q] * z[q]
-            for r in range(p):
-                acc += oHy[o, j, r] * y[r]
-            xh[j] = acc
-            rec_xhat[o, j] = acc
-        for r in range(p):  # e_y = y - C xhat
-            acc = y[r]
-            for j in range(n):
-                acc -= oC[o, r, j] * xh[j]
-            ey[r] = acc
-            rec_ey[o, r] = acc
-        norm = 0.0
-        for r in range(p):
-            acc = 0.0
-            for q in range(p):
-                acc += oP2[o, r, q] * ey[q]
-            w[r] = acc
-            norm += acc * acc
-        norm = np.sqrt(norm)
-        for r in range(p):  # eq. (11), boundary layer sigma
-            nu[r] = orho[o] * w[r] / (norm + osig[o]) if orho[o] > 0.0 else 0.0
-            rec_nu[o, r] = nu[r]
-        for q in range(nz):  # eq. (10) in observer form
-            acc = 0.0
-            for qq in range(nz):
-                acc += oF[o, q, qq] * z[qq]
-            for i in range(m):
-                acc += oBu[o, q, i] * uc[i]
-            for r in range(p):
-                acc += oKy[o, q, r] * y[r] + oGn[o, q, r] * nu[r]
-            ds[offset + q] = acc
-        offset += nz
+    observers_rhs(s, n + (m if has_actuator else 0), uc, y, obs, xh, ey, w, nu, ds, rec_xhat,
+                  rec_nu, rec_ey)
 
 
 @numba.njit(cache=True, nogil=True)

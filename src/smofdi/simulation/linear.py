@@ -1,22 +1,271 @@
-"""Simulation of a linear plant with a sliding mode observer, for any dimension.
+"""Linear plants with observers: ``xdot = A x + B u + D eta``, ``y = C x``.
 
-``xdot = A x + B (u + g) + D eta``, ``y = C x`` with the observer of eqs. (10)-(11) built from
-an :class:`~smofdi.design.smo.SMODesign`. Fixed-step RK4 in a compiled loop; ``u``, ``g``
-(``fault``) and ``eta`` are functions of time evaluated once on the step grid and its
-midpoints.
+:class:`LinearLoop` closes a state-feedback loop ``u_c = -K (x - x_ref) + u(t)`` around a
+linear plant of any dimension with the faults of eq. (5), the uncertainty and any number of
+observers, and returns the same :class:`SimulationResult` as the nonlinear engine (so the
+detection scheme reads both). :func:`simulate_linear` is the single-observer, open-loop entry
+point with an additive fault ``g(t)`` as in eq. (9). Time-dependent inputs are sampled once on
+the step grid and its midpoints; the RK4 loop is compiled.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numba
 import numpy as np
 
 from .._validation import as_matrix, as_vector
+from ..faults import fault_arrays
+from .engine import BatchRunner
+from .kernel import STATUS_COMPLETED, STATUS_DIVERGED, _fault_effect, _reference, observers_rhs
+from .results import ObserverResult, SimulationResult, Status
+from .scenario import Scenario
 
-__all__ = ["LinearSimulation", "simulate_linear"]
+__all__ = ["LinearLoop", "LinearSimulation", "simulate_linear"]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _linear_rhs(a, s, noise_k, plant, signals, obs, ws, ds, rec):  # pragma: no cover
+    (A, B, C, D, K) = plant
+    (U, LAM, F, GX, H, XREF) = signals
+    (xt, uc, y, xh, ey, w, nu) = ws
+    (rec_uc, rec_u, rec_y, rec_xhat, rec_nu, rec_ey) = rec
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    for j in range(n):
+        xt[j] = s[j] - XREF[a, j]
+    for i in range(m):  # u_c = u(t) - K (x - x_ref)
+        acc = U[a, i]
+        for j in range(n):
+            acc -= K[i, j] * xt[j]
+        uc[i] = acc
+        rec_uc[i] = acc
+    for i in range(m):  # eq. (5), plus the additive fault g of eq. (9)
+        rec_u[i] = LAM[a, i] * uc[i] + F[a, i] + GX[a, i]
+    for j in range(n):
+        acc = 0.0
+        for q in range(n):
+            acc += A[j, q] * s[q]
+        for i in range(m):
+            acc += B[j, i] * rec_u[i]
+        for k in range(H.shape[1]):
+            acc += D[j, k] * H[a, k]
+        ds[j] = acc
+    for r in range(p):
+        acc = noise_k[r]
+        for j in range(n):
+            acc += C[r, j] * s[j]
+        y[r] = acc
+        rec_y[r] = acc
+    observers_rhs(s, n, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu, rec_ey)
+
+
+@numba.njit(cache=True, nogil=True)
+def _linear_kernel(t, s0, noise, plant, signals, obs, bound, out_x, out_uc, out_u, out_y,
+                   out_xhat, out_nu, out_ey):  # pragma: no cover
+    n, m, p = plant[0].shape[0], plant[1].shape[1], plant[2].shape[0]
+    no = obs[10].shape[0]
+    ns = s0.size
+    ws = (np.empty(n), np.empty(m), np.empty(p), np.empty(n), np.empty(p), np.empty(p),
+          np.empty(p))
+    rec = (np.empty(m), np.empty(m), np.empty(p), np.empty((no, n)), np.empty((no, p)),
+           np.empty((no, p)))
+    scratch = (np.empty(m), np.empty(m), np.empty(p), np.empty((no, n)), np.empty((no, p)),
+               np.empty((no, p)))
+    s = s0.copy()
+    k1, k2, k3, k4, tmp = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
+    steps = t.size - 1
+    for k in range(steps + 1):
+        a = 3 * k  # stage samples of step k: 3k (start), 3k + 1 (middle), 3k + 2 (end)
+        noise_k = noise[min(k, steps - 1)]
+        _linear_rhs(a, s, noise_k, plant, signals, obs, ws, k1, rec)
+        out_x[k] = s[:n]
+        out_uc[k] = rec[0]
+        out_u[k] = rec[1]
+        out_y[k] = rec[2]
+        out_xhat[k] = rec[3]
+        out_nu[k] = rec[4]
+        out_ey[k] = rec[5]
+        if k == steps:
+            break
+        h = t[k + 1] - t[k]
+        for j in range(ns):
+            tmp[j] = s[j] + 0.5 * h * k1[j]
+        _linear_rhs(a + 1, tmp, noise_k, plant, signals, obs, ws, k2, scratch)
+        for j in range(ns):
+            tmp[j] = s[j] + 0.5 * h * k2[j]
+        _linear_rhs(a + 1, tmp, noise_k, plant, signals, obs, ws, k3, scratch)
+        for j in range(ns):
+            tmp[j] = s[j] + h * k3[j]
+        _linear_rhs(a + 2, tmp, noise_k, plant, signals, obs, ws, k4, scratch)
+        bad = False
+        for j in range(ns):
+            s[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            if not np.isfinite(s[j]):
+                bad = True
+        for j in range(n):
+            if abs(s[j]) > bound[j]:
+                bad = True
+        if bad:
+            return STATUS_DIVERGED, k + 1, t[k + 1]
+    return STATUS_COMPLETED, steps + 1, t[steps]
+
+
+def _sample(function: Callable | None, times: np.ndarray, size: int, name: str) -> np.ndarray:
+    if function is None:
+        return np.zeros((times.size, size))
+    values = np.array([np.broadcast_to(np.asarray(function(t), float), (size,)) for t in times])
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{name}(t) returned a non-finite value")
+    return values
+
+
+def _pack_observers(forms, n, m, p):
+    no = len(forms)
+    nz = max([f.nz for f in forms], default=1)
+    F = np.zeros((no, nz, nz))
+    Bu = np.zeros((no, nz, m))
+    Ky, Gn = np.zeros((no, nz, p)), np.zeros((no, nz, p))
+    Hz, Hy = np.zeros((no, n, nz)), np.zeros((no, n, p))
+    Co, P2 = np.zeros((no, p, n)), np.zeros((no, p, p))
+    for o, f in enumerate(forms):
+        k = f.nz
+        F[o, :k, :k], Bu[o, :k], Ky[o, :k], Gn[o, :k] = f.F, f.Bu, f.Ky, f.Gn
+        Hz[o, :, :k], Hy[o], Co[o], P2[o] = f.Hz, f.Hy, f.C, f.P2
+    rho = np.array([f.rho for f in forms], dtype=float)
+    sigma = np.array([max(f.sigma, 1e-300) for f in forms], dtype=float)
+    return (F, Bu, Ky, Gn, Hz, Hy, Co, P2, rho, sigma, np.array([f.nz for f in forms],
+                                                                  dtype=np.int64))
+
+
+def _stages(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Stage times of RK4 on grid ``t`` (start, middle, end of every step, then the last
+    point) and the midpoint of the step each belongs to (which decides fault windows)."""
+    steps = t.size - 1
+    times = np.empty(3 * steps + 1)
+    times[0:-1:3], times[1::3], times[2::3] = t[:-1], 0.5 * (t[:-1] + t[1:]), t[1:]
+    times[-1] = t[-1]
+    mids = np.repeat(0.5 * (t[:-1] + t[1:]), 3)
+    return times, np.append(mids, t[-1] + 1e-12)
+
+
+@numba.njit(cache=True)
+def _sample_faults(times, mids, kind, actuator, start, end, p1, p2, limit, LAM, F
+                   ):  # pragma: no cover
+    zeros = np.zeros(LAM.shape[1])
+    for a in range(times.size):
+        _fault_effect(mids[a], times[a], kind, actuator, start, end, p1, p2, zeros, limit,
+                      LAM[a], F[a])
+
+
+@numba.njit(cache=True)
+def _sample_reference(times, rk, rs, ra, rt, rp, XREF):  # pragma: no cover
+    for a in range(times.size):
+        _reference(times[a], rk, rs, ra, rt, rp, XREF[a])
+
+
+def _fault_signals(faults, times, mids, m, limit):
+    """lambda and f of eq. (5) at the stage times (windows decided at the step midpoints)."""
+    fa = fault_arrays(faults)
+    LAM, F = np.ones((times.size, m)), np.zeros((times.size, m))
+    _sample_faults(times, mids, fa["kind"], fa["actuator"], fa["start"], fa["end"], fa["p1"],
+                   fa["p2"], float(limit), LAM, F)
+    return LAM, F
+
+
+@dataclass(frozen=True)
+class LinearLoop(BatchRunner):
+    """``xdot = A x + B u + D eta``, ``u = lambda u_c + f`` (eq. (5)), ``u_c = -K (x - x_ref)``,
+    with observers; the state is the deviation from the operating point.
+
+    ``position_limit`` is used only by hard-over faults (the deviation they stick at).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    observers: tuple = ()
+    bound: float = 1e3
+    position_limit: float = math.radians(20.0)
+    _forms: tuple = field(default=(), repr=False)
+
+    def __post_init__(self):
+        A = as_matrix("A", self.A)
+        n = A.shape[0]
+        B = as_matrix("B", self.B, (n, None))
+        object.__setattr__(self, "A", A)
+        object.__setattr__(self, "B", B)
+        object.__setattr__(self, "C", as_matrix("C", self.C, (None, n)))
+        object.__setattr__(self, "D", as_matrix("D", self.D, (n, None)))
+        object.__setattr__(self, "K", as_matrix("K", self.K, (B.shape[1], n)))
+        object.__setattr__(self, "observers", tuple(self.observers))
+        object.__setattr__(self, "_forms", tuple(o.observer_form() for o in self.observers))
+
+    @property
+    def max_step(self) -> float:
+        from ..design.smo import step_limit
+
+        return min([step_limit(f) for f in self._forms], default=np.inf)
+
+    def run(self, scenario: Scenario, u: Callable | None = None, g: Callable | None = None
+            ) -> SimulationResult:
+        """Integrate one scenario; ``u(t)`` adds an open-loop input, ``g(t)`` an additive fault."""
+        n, m, p = self.A.shape[0], self.B.shape[1], self.C.shape[0]
+        x0 = np.asarray(scenario.initial_state, float)
+        if x0.size != n:
+            raise ValueError(f"initial_state has {x0.size} entries, the plant has {n} states")
+        t = scenario.time_grid(self.max_step)
+        steps = t.size - 1
+        stages, mids = _stages(t)
+        unc = scenario.uncertainty
+        if len(unc.amplitude) != self.D.shape[1]:
+            raise ValueError(f"scenario uncertainty has {len(unc.amplitude)} channels but D has "
+                             f"{self.D.shape[1]} columns")
+        H = np.array(unc.amplitude) * np.sin(np.outer(stages, unc.frequency) + np.array(unc.phase))
+        LAM, F = _fault_signals(scenario.faults, stages, mids, m, self.position_limit)
+        arrays = scenario.maneuver.arrays()
+        XREF = np.zeros((stages.size, n))
+        inside = mids + (stages - mids) * (1.0 - 1e-9)  # references switch between steps
+        _sample_reference(inside, *arrays, XREF)
+        signals = (_sample(u, stages, m, "u"), LAM, F, _sample(g, stages, m, "g"),
+                   H.reshape(stages.size, -1), XREF)
+        if scenario.noise_std is not None:
+            std = np.asarray(scenario.noise_std, float)
+            if std.size != p:
+                raise ValueError(f"noise_std needs {p} entries (one per output), got {std.size}")
+            noise = np.random.default_rng(scenario.seed).standard_normal((steps, p)) * std
+        else:
+            noise = np.zeros((steps, p))
+        y0 = self.C @ x0
+        z0 = [np.linalg.lstsq(f.Hz, np.linalg.pinv(f.C) @ y0 - f.Hy @ y0, rcond=None)[0]
+              for f in self._forms]
+        no = len(self._forms)
+        T = steps + 1
+        out = (np.empty((T, n)), np.empty((T, m)), np.empty((T, m)), np.empty((T, p)),
+               np.empty((T, no, n)), np.empty((T, no, p)), np.empty((T, no, p)))
+        status, recorded, t_end = _linear_kernel(
+            t, np.concatenate([x0] + z0), noise, (self.A, self.B, self.C, self.D, self.K),
+            signals, _pack_observers(self._forms, n, m, p), np.full(n, float(self.bound)), *out)
+        r = slice(0, recorded)
+        x, uc, uu, y, xhat, nu, ey = (o[r] for o in out)
+        observers = {}
+        for o, form in enumerate(self._forms):
+            estimate = nu[:, o] @ form.W.T if form.W is not None else None
+            observers[form.name] = ObserverResult(form.name, xhat[:, o], ey[:, o], nu[:, o],
+                                                  estimate)
+        tt = t[r]
+        active = np.column_stack([(tt >= f.start) & (tt < f.end) for f in scenario.faults]) \
+            if scenario.faults else np.zeros((tt.size, 0), dtype=bool)
+        if status == STATUS_DIVERGED:
+            state, message = Status.DIVERGED, f"|x| exceeded {self.bound:g} at t = {t_end:.4g} s"
+        else:
+            state, message = Status.COMPLETED, ""
+        return SimulationResult(tt, x, np.zeros(n), y, uc, uu, active, observers, state, message,
+                                float(t_end), scenario)
 
 
 @dataclass(frozen=True)
@@ -38,54 +287,6 @@ class LinearSimulation:
     dt: float
 
 
-@numba.njit(cache=True, nogil=True)
-def _derivative(s, u, g, eta, A, B, C, D, L, G, P2, rho, sigma, out, rec):  # pragma: no cover
-    n, p = A.shape[0], C.shape[0]
-    x, xh = s[:n], s[n:]
-    y = C @ x
-    e_y = y - C @ xh
-    w = P2 @ e_y
-    norm = np.sqrt(np.sum(w * w))
-    nu = rho * w / (norm + sigma)  # eq. (11)
-    out[:n] = A @ x + B @ (u + g) + D @ eta  # eq. (9)
-    out[n:] = A @ xh + B @ u + L @ e_y + G @ nu  # eq. (10)
-    rec[:p] = y
-    rec[p:2 * p] = e_y
-    rec[2 * p:] = nu
-
-
-@numba.njit(cache=True, nogil=True)
-def _run(t, s0, U, Gf, H, A, B, C, D, L, G, P2, rho, sigma, X, R):  # pragma: no cover
-    ns = s0.size
-    s = s0.copy()
-    k1, k2, k3, k4 = np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns)
-    scratch = np.empty(R.shape[1])
-    steps = t.size - 1
-    for k in range(steps + 1):
-        X[k] = s
-        a = 2 * k
-        _derivative(s, U[a], Gf[a], H[a], A, B, C, D, L, G, P2, rho, sigma, k1, R[k])
-        if k == steps:
-            break
-        h = t[k + 1] - t[k]
-        _derivative(s + 0.5 * h * k1, U[a + 1], Gf[a + 1], H[a + 1], A, B, C, D, L, G, P2, rho,
-                    sigma, k2, scratch)
-        _derivative(s + 0.5 * h * k2, U[a + 1], Gf[a + 1], H[a + 1], A, B, C, D, L, G, P2, rho,
-                    sigma, k3, scratch)
-        _derivative(s + h * k3, U[a + 2], Gf[a + 2], H[a + 2], A, B, C, D, L, G, P2, rho, sigma,
-                    k4, scratch)
-        s = s + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
-def _sample(function: Callable | None, times: np.ndarray, size: int, name: str) -> np.ndarray:
-    if function is None:
-        return np.zeros((times.size, size))
-    values = np.array([np.broadcast_to(np.asarray(function(t), float), (size,)) for t in times])
-    if not np.all(np.isfinite(values)):
-        raise ValueError(f"{name}(t) returned a non-finite value")
-    return values
-
-
 def simulate_linear(A, B, C, design, *, t_final: float, x0, u: Callable | None = None,
                     fault: Callable | None = None, eta: Callable | None = None, D=None,
                     dt: float | None = None, xhat0=None, check_step: bool = True
@@ -104,10 +305,6 @@ def simulate_linear(A, B, C, design, *, t_final: float, x0, u: Callable | None =
     dt : float  step; default the step rule of :func:`smofdi.design.smo.step_limit`, at most
         ``t_final / 2000``
     check_step : refuse a ``dt`` beyond the step rule (numerical chattering)
-
-    Returns
-    -------
-    LinearSimulation
     """
     A = as_matrix("A", A)
     n = A.shape[0]
@@ -132,17 +329,19 @@ def simulate_linear(A, B, C, design, *, t_final: float, x0, u: Callable | None =
                          f"wider boundary layer sigma")
     steps = max(1, int(np.ceil(t_final / dt - 1e-9)))
     t = np.linspace(0.0, t_final, steps + 1)
-    h = t[1] - t[0]
-    stages = np.linspace(0.0, t_final, 2 * steps + 1)
-    U = _sample(u, stages, m, "u")
-    Gf = _sample(fault, stages, m, "fault")
-    H = _sample(eta, stages, D.shape[1], "eta")
-    X = np.empty((steps + 1, 2 * n))
-    R = np.empty((steps + 1, 3 * p))
+    stages, _ = _stages(t)
+    h = D.shape[1]
+    signals = (_sample(u, stages, m, "u"), np.ones((stages.size, m)), np.zeros((stages.size, m)),
+               _sample(fault, stages, m, "fault"), _sample(eta, stages, h, "eta"),
+               np.zeros((stages.size, n)))
     form = design.observer_form()
-    _run(t, np.concatenate([x0, xhat0]), U, Gf, H, A, B, C, np.ascontiguousarray(D),
-         np.ascontiguousarray(design.L), np.ascontiguousarray(design.G),
-         np.ascontiguousarray(form.P2), float(design.rho), float(design.sigma), X, R)
-    nu = R[:, 2 * p:]
-    return LinearSimulation(t=t, x=X[:, :n], xhat=X[:, n:], y=R[:, :p], e_y=R[:, p:2 * p], nu=nu,
-                            fault_estimate=nu @ design.W.T, fault=Gf[::2], dt=float(h))
+    T = steps + 1
+    out = (np.empty((T, n)), np.empty((T, m)), np.empty((T, m)), np.empty((T, p)),
+           np.empty((T, 1, n)), np.empty((T, 1, p)), np.empty((T, 1, p)))
+    _linear_kernel(t, np.concatenate([x0, xhat0]), np.zeros((steps, p)),
+                   (A, B, C, np.ascontiguousarray(D), np.zeros((m, n))), signals,
+                   _pack_observers([form], n, m, p), np.full(n, np.inf), *out)
+    x, _, _, y, xhat, nu, ey = out
+    nu = nu[:, 0]
+    return LinearSimulation(t=t, x=x, xhat=xhat[:, 0], y=y, e_y=ey[:, 0], nu=nu,
+                            fault_estimate=nu @ design.W.T, fault=signals[3][::3], dt=float(t[1]))
