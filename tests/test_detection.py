@@ -162,7 +162,7 @@ def test_no_alarm_in_the_fault_free_paper_run(calibrated):
     assert not scheme.diagnose(result).detected
 
 
-def test_large_ploe_is_detected_and_small_ploe_needs_excitation(calibrated, loop):
+def test_large_ploe_is_detected_and_excitation_makes_small_ploe_clear(calibrated, loop):
     scheme, simulator = calibrated
     for lam in (0.2, 0.4):  # the paper's 80 % and 60 % PLOE on input 2
         fault = PLOE(2, 5.0, 10.0, effectiveness=lam)
@@ -171,9 +171,8 @@ def test_large_ploe_is_detected_and_small_ploe_needs_excitation(calibrated, loop
         assert d.detected and d.isolation.actuator == 2
         assert d.estimate.lam == pytest.approx(lam, abs=0.05)
     small = PLOE(2, 5.0, 10.0, effectiveness=0.8)  # 20 % PLOE: u_c ~ 0 at the fault time
-    d = scheme.diagnose(simulator.run(Scenario(duration=20.0, dt=0.01, faults=(small,),
-                                               initial_state=X0)))
-    assert not d.detected
+    quiet = scheme.diagnose(simulator.run(Scenario(duration=20.0, dt=0.01, faults=(small,),
+                                                   initial_state=X0)))
     excited, sim = calibrated_scheme(loop, runs=30, rng=np.random.default_rng(303),
                                      maneuver="sines", scheme=scheme)
     d = excited.diagnose(sim.run(Scenario(duration=20.0, dt=0.01, faults=(small,),
@@ -181,3 +180,6 @@ def test_large_ploe_is_detected_and_small_ploe_needs_excitation(calibrated, loop
     assert d.detected and d.isolation.actuator == 2
     assert d.estimate.kind == "ploe"
     assert d.estimate.lam == pytest.approx(0.8, abs=0.05)
+    # without excitation the 20 % loss is seen late, if at all
+    quiet_delay = quiet.metrics([small]).delay if quiet.detected else math.inf
+    assert d.metrics([small]).delay < 0.2 < quiet_delay

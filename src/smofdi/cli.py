@@ -157,6 +157,17 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulation_options(sim_parser)
     sim_parser.add_argument("--json", action="store_true", help="print one JSON object")
     sim_parser.add_argument("--plot", metavar="FILE", help="write a PNG of states and inputs")
+    paper_parser = sub.add_parser(
+        "paper", help="reproduce the paper's Section 4 into a folder",
+        description="Run the study on the own nonlinear model and the printed linear model; "
+                    "write figures, report.md, report.html, audit.json, results.json.")
+    paper_parser.add_argument("--out", default="smofdi-paper", help="folder (./smofdi-paper)")
+    paper_parser.add_argument("--duration", type=_finite_float, default=20.0,
+                              help="seconds per run (20)")
+    paper_parser.add_argument("--calibration-runs", type=int, default=40,
+                              help="fault-free runs per threshold calibration (40)")
+    paper_parser.add_argument("--seed", type=int, default=2022)
+    paper_parser.add_argument("--quiet", action="store_true", help="no progress lines")
     design_parser = sub.add_parser(
         "design", help="sliding mode observer design (Section 3)",
         description="Design the sliding mode observer: conditions, T1, LMIs (13)-(14), gains.")
@@ -184,6 +195,21 @@ def _design_system(spec: str):
 
     system = load_linear_system(spec)
     return system.A, system.B, system.C, system.D, system.name
+
+
+@command("paper")
+def _paper(args: argparse.Namespace) -> int:
+    from .paper.report import reproduce
+
+    if args.duration <= 10.0:
+        raise ValueError("--duration must exceed 10 s: the faults act over 5-10 s")
+    if args.calibration_runs < 2:
+        raise ValueError("--calibration-runs must be at least 2")
+    written = reproduce(args.out, duration=args.duration, calibration_runs=args.calibration_runs,
+                        seed=args.seed, quiet=args.quiet)
+    print(f"wrote {written['report']} (and report.html, audit.json, results.json, "
+          f"{sum(len(v) for v in written['figures'].values())} figures) in {written['folder']}")
+    return 0
 
 
 @command("design")

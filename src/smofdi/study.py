@@ -22,7 +22,7 @@ def random_initial_state(rng: np.random.Generator) -> tuple[float, ...]:
 def calibrated_scheme(loop: ClosedLoop, *, runs: int, rng: np.random.Generator,
                       maneuver: str = "none", duration: float = 20.0,
                       uncertainty: Uncertainty | None = None, false_alarm_rate: float = 0.01,
-                      margin: float = 1.5, scheme: FDIScheme | None = None,
+                      margin: float = 2.0, scheme: FDIScheme | None = None,
                       dt: float = 0.01) -> tuple[FDIScheme, Simulator]:
     """Build the FDI scheme for ``loop`` and calibrate its threshold on ``runs`` fault-free
     flights with random initial states, the paper's uncertainty and ``maneuver``."""

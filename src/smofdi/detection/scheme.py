@@ -141,7 +141,7 @@ class FDIScheme:
         armed = result.t >= self.settings.arming_time
         return float(np.max(residual[armed] / (1.0 + activity[armed] / reference)))
 
-    def calibrate(self, results, false_alarm_rate: float = 0.01, margin: float = 1.5,
+    def calibrate(self, results, false_alarm_rate: float = 0.01, margin: float = 2.0,
                   adaptive: bool = True, reference: float = 0.01) -> FDIScheme:
         """A copy with a threshold calibrated on fault-free ``results``.
 
@@ -167,24 +167,27 @@ def _choose_detector_input(A, B, C, D) -> str:
 
 def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
                  settings: DetectorSettings | None = None, detector_input: str | None = None,
-                 solver: str | None = None) -> FDIScheme:
+                 solver: str | None = None, decay_rate: float | None = 0.05) -> FDIScheme:
     """The scheme for a linear design model (``A, B, C, D`` attributes).
 
     The detector takes the largest feasible unknown-input set that includes ``eta`` (the
     paper's all-actuator choice fails the conditions on the shipped models); the bank has one
     observer per actuator with ``actuators:i+uncertainty`` (or ``actuators:i``) where feasible.
+    ``decay_rate`` bounds the sliding motion's decay from below; the default 0.05 rad/s keeps
+    the gains on weakly observable states (the HSV's gamma_v) moderate.
     """
     A, B, C, D = linear.A, linear.B, linear.C, linear.D
     bounds = {**DETECTOR_BOUNDS, **(bounds or {})}
     spec = detector_input or _choose_detector_input(A, B, C, D)
     detector = design_smo(A, B, C, D, unknown_input=spec, sigma=sigma, bounds=bounds,
-                          solver=solver, name="smo")
+                          solver=solver, decay_rate=decay_rate, name="smo")
     bank = {}
     for i in range(1, B.shape[1] + 1):
         for candidate in (f"actuators:{i}+uncertainty", f"actuators:{i}"):
             try:
                 bank[i] = design_smo(A, B, C, D, unknown_input=candidate, sigma=sigma,
-                                     bounds=bounds, solver=solver, name=f"smo_{i}")
+                                     bounds=bounds, solver=solver, decay_rate=decay_rate,
+                                     name=f"smo_{i}")
                 break
             except ValueError:
                 continue

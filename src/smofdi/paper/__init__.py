@@ -1,0 +1,1 @@
+"""The paper reproduction: study, figures, audit, report."""

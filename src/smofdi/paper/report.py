@@ -1,0 +1,313 @@
+"""``smofdi paper``: the study, its figures, the audit, ``report.md``, ``report.html`` and
+``results.json`` in one folder."""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+from ..models.linear_system import load_linear_system
+from .audit import audit_published, entry
+from .figures import write_figures
+from .study import CASES, PAPER_INITIAL_STATE, ModelStudy, run_study
+
+__all__ = ["reproduce", "qualitative_claims"]
+
+
+def _fmt(value, digits: int = 4) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return "-" if math.isnan(value) else f"{value:.{digits}g}"
+    return str(value)
+
+
+def _matrix(M: np.ndarray, digits: int = 4) -> str:
+    rows = [" ".join(f"{v: .{digits}g}" for v in row) for row in np.atleast_2d(M)]
+    return "```\n" + "\n".join(rows) + "\n```"
+
+
+def _delay(study: ModelStudy, key: str):
+    d = study.diagnoses.get(key)
+    return None if d is None else d.metrics(next(c for c in CASES if c.key == key).faults).delay
+
+
+def qualitative_claims(studies: dict[str, ModelStudy]) -> list[dict]:
+    """The paper's qualitative results, checked on each model's simulations."""
+    out = []
+    for name, study in studies.items():
+        if "stuck_1" not in study.results:
+            continue
+        delays = {i: _delay(study, f"stuck_{i}") for i in (1, 2, 3, 4)}
+        ok = all(d is not None and d <= 0.1 for d in delays.values())
+        out.append(entry(f"[{name}] stuck faults (0.006 rad, inputs 1-4) are detected at once",
+                         "detected at t = 5 s", delays, ok, "detection delay in s; 'at once' "
+                         "read as within 0.1 s; None = missed"))
+        peak = {}
+        for i in (1, 2, 3, 4):  # largest change of any state from its value at the onset
+            r = study.results[f"stuck_{i}"]
+            window = (r.t >= 5.0) & (r.t <= 10.5)
+            if np.any(window):
+                onset = r.x_deviation[np.argmax(window)]
+                peak[i] = float(np.max(np.abs(r.x_deviation[window] - onset)))
+            else:
+                peak[i] = float("nan")
+        diverged = study.results["stuck_3"].status.value == "diverged"
+        others = max(peak[i] for i in (1, 2, 4))
+        severe = diverged or peak[3] >= 2.0 * others
+        out.append(entry(f"[{name}] input 3's stuck fault makes the vehicle diverge (far worse "
+                         f"than inputs 1, 2, 4)", "diverges, no convergence",
+                         {"status_input3": study.results["stuck_3"].status.value,
+                          "peak_deviation_rad": peak}, severe,
+                         "largest state change [rad, rad/s] over 5-10.5 s; holds when the run "
+                         "diverges or its change is at least twice that of the other inputs"))
+        small = study.diagnoses.get("ploe_20")
+        big = study.diagnoses.get("ploe_80")
+        if small is not None and big is not None:
+            out.append(entry(f"[{name}] small PLOE (20 %) is missed, big PLOE (80 %) detected",
+                             "20 % hardly detected; 80 % detected",
+                             {"ploe_20_detected": small.detected,
+                              "ploe_80_detected": big.detected},
+                             (not small.detected) and big.detected,
+                             "without excitation, as in the paper"))
+        clean = study.results.get("no_fault")
+        if clean is not None and clean.t.size:
+            settled = clean.t >= 5.0
+            error = np.degrees(np.max(np.abs(clean.observer.xhat[settled]
+                                             - clean.x_deviation[settled]), axis=0))
+            out.append(entry(f"[{name}] without faults the SMO observes every state",
+                             "states successfully observed", error.tolist(),
+                             bool(np.max(error) < 0.05),
+                             "max |x_hat - x| after 5 s, deg or deg/s; holds below 0.05"))
+    return out
+
+
+def _case_table(study: ModelStudy) -> str:
+    lines = ["| case | manoeuvre | status | alarm [s] | delay [s] | isolated | candidates | "
+             "kind | lambda_hat | offset_hat [rad] | false alarm |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for case in CASES:
+        if case.key not in study.results:
+            continue
+        r, d = study.results[case.key], study.diagnoses[case.key]
+        m = d.metrics(case.faults)
+        iso = d.isolation
+        est = d.estimate
+        lines.append(
+            f"| {case.title} | {case.maneuver} | {r.status.value} | {_fmt(d.detection_time)} | "
+            f"{_fmt(m.delay, 3)} | {_fmt(iso.actuator if iso else None)} | "
+            f"{','.join(map(str, iso.candidates)) if iso else '-'} | "
+            f"{est.kind if est else '-'} | {_fmt(est.lam if est else None, 3)} | "
+            f"{_fmt(est.offset if est else None, 3)} | {_fmt(m.false_alarm)} |")
+    return "\n".join(lines)
+
+
+def _smallest_ploe(study: ModelStudy) -> str:
+    lines = ["| manoeuvre | smallest detected loss | lambda_hat of it |", "|---|---|---|"]
+    for maneuver in ("none", "sines", "doublet"):
+        found = None
+        for loss in (20, 40, 60, 80):
+            key = f"ploe_{loss}" if maneuver == "none" else f"ploe_{loss}_{maneuver}"
+            d = study.diagnoses.get(key)
+            if d is not None and d.detected:
+                found = (loss, d.estimate.lam if d.estimate else None)
+                break
+        lines.append(f"| {maneuver} | {f'{found[0]} %' if found else 'none of 20-80 %'} | "
+                     f"{_fmt(found[1], 3) if found else '-'} |")
+    return "\n".join(lines)
+
+
+def _audit_table(entries: list[dict]) -> str:
+    lines = ["| claim | holds | computed | note |", "|---|---|---|---|"]
+    for e in entries:
+        computed = e["computed"]
+        text = json.dumps(computed) if not isinstance(computed, (int, float)) else _fmt(computed)
+        if len(text) > 140:
+            text = text[:137] + "..."
+        lines.append(f"| {e['claim']} | **{'yes' if e['holds'] else 'no'}** | `{text}` | "
+                     f"{e['note']} |")
+    return "\n".join(lines)
+
+
+def _design_section(study: ModelStudy) -> str:
+    scheme = study.schemes["none"]
+    d = scheme.detector
+    parts = [
+        f"* detector: unknown input **{d.unknown_input.describe()}** (the paper's all-actuator "
+        f"choice fails the conditions, see below); sliding poles "
+        f"`{np.array2string(d.sliding_poles, precision=4)}`, error poles "
+        f"`{np.array2string(d.error_poles, precision=3)}`, invariant zeros "
+        f"`{np.array2string(d.invariant_zeros, precision=4)}`",
+        f"* rho = {d.rho:.4g} (eq. (24) with tau = {d.bounds['tau']}, kappa = "
+        f"{d.bounds['kappa']}, Theta = {d.bounds['Theta']}, rho0 = {d.bounds['rho0']}), "
+        f"sigma = {d.sigma:g}, l_v = {d.lv[0, 0]:g} I, LMI gamma = {d.gamma:.3g}, margin "
+        f"{d.lmi_margin:.2e} ({d.solver}); chattering-free RK4 step {d.max_step():.3g} s",
+        "* isolation bank: " + ", ".join(f"observer {i}: {b.unknown_input.describe()}"
+                                          for i, b in sorted(scheme.bank.items())),
+        f"* threshold (no manoeuvre): level {scheme.threshold.level:.3g}, adaptive with command "
+        f"reference {scheme.threshold.reference:g} rad; arming {scheme.settings.arming_time} s, "
+        f"RMS window {scheme.settings.window} s, persistence {scheme.settings.persistence} s",
+        "",
+        "L0 =",
+        _matrix(d.L0),
+        "L =",
+        _matrix(d.L),
+        "G =",
+        _matrix(d.G),
+    ]
+    return "\n".join(parts)
+
+
+def _markdown(studies, audit, claims, figures, duration) -> str:
+    own, paper = studies["own"], studies["paper-linear"]
+    loop = own.loop
+    model = loop.model
+    c = model.condition
+    v = model.vehicle
+    failing = [e for e in audit + claims if not e["holds"]]
+    holding = [e for e in audit + claims if e["holds"]]
+    figure_md = "\n\n".join(f"![{name}]({file})" for name, file in figures["own"].items())
+    paper_figs = "\n\n".join(f"![{name}](paper-linear/{file})"
+                             for name, file in figures["paper-linear"].items())
+    return f"""# Reproduction of Hu et al., Electronics 2022, 11(19), 3059
+
+Sliding mode observer fault detection for a hypersonic vehicle, run by `smofdi paper`
+({duration:g} s horizon). Every number below is computed by the code in this run.
+
+## 1. Model
+
+The nonlinear attitude model of eqs. (1)-(3) with the NASA winged-cone coefficients
+(`{model.aero.name}`, {model.aero.description}), mapped onto the paper's axes.
+
+| quantity | value |
+|---|---|
+| mass | {v.mass:.6g} kg |
+| Jxx, Jyy, Jzz | {v.Jxx:.4g}, {v.Jyy:.4g}, {v.Jzz:.4g} kg m^2 |
+| S, L | {v.S:g} m^2, {v.L:g} m |
+| Mach, altitude | {c.mach:g}, {c.altitude:.0f} m ({c.atmosphere}) |
+| V, rho, dynamic pressure | {c.velocity:.2f} m/s, {c.density:.5g} kg/m^3, {c.dynamic_pressure:.6g} Pa |
+| gravity G | {c.gravity:.6g} N |
+| Euler terms | {model.euler_terms} (eq. (1) as printed) |
+
+## 2. Trim and linearisation
+
+Trim (all six derivatives zero, scaled residual {loop.trim.residual:.2e}):
+alpha = {math.degrees(loop.trim.x[3]):.4f} deg, deflections
+{", ".join(f"{math.degrees(u):.4f}" for u in loop.trim.u)} deg.
+
+A = df/dx (complex step):
+{_matrix(loop.linear.A)}
+B = df/du:
+{_matrix(loop.linear.B)}
+C = [I4 0], D = 0.1 e4 (eta = 0.01 sin t enters the alpha equation).
+Open-loop poles: `{np.array2string(np.linalg.eigvals(loop.linear.A), precision=4)}`.
+The two half-rudders have identical columns of B (rank B = 3), so any method sees them as
+one surface: faults on inputs 3 and 4 can be detected but not told apart.
+
+## 3. LQR
+
+`control.lqr` with Bryson weights; closed-loop poles
+`{np.array2string(loop.lqr.poles, precision=4)}`.
+Gain K:
+{_matrix(loop.lqr.K)}
+
+## 4. Sliding mode observers
+
+{_design_section(own)}
+
+## 5. Detection results, own model
+
+Initial deviation {PAPER_INITIAL_STATE} (rates and alpha perturbed; beta and gamma_v, which
+the outputs do not measure, at trim where the observers start). Faults act over 5-10 s.
+
+{_case_table(own)}
+
+Smallest detectable PLOE on input 2 against the excitation (the paper's future-work item 1):
+
+{_smallest_ploe(own)}
+
+## 6. The printed linear model (`paper-linear`)
+
+{" ".join(paper.notes)}
+
+{_design_section(paper)}
+
+{_case_table(paper)}
+
+## 7. Audit of Section 4
+
+Every numerical claim of Section 4 checked on the printed matrices, and the qualitative
+results checked on both models' simulations (`audit.json` holds the same entries).
+
+{_audit_table(audit + claims)}
+
+## 8. What agrees with the paper and what does not
+
+Holds ({len(holding)}): {"; ".join(e["claim"] for e in holding)}.
+
+Does not hold ({len(failing)}): {"; ".join(e["claim"] for e in failing)}.
+
+Why: the printed matrices are not mutually consistent (T1 does not map the printed A to the
+printed A_bar, the printed G does not satisfy T1 G = [-L0; I], L0 B_bar2 is not zero), the
+printed K does not stabilise the printed (A, B), and with all four actuators as unknown
+inputs the printed (A, B, C) has an unstable invariant zero, so Assumption 2 fails and no
+stable sliding motion exists for that choice. The LMI (13) as printed has a zero diagonal
+block and cannot be strictly negative definite. smofdi therefore recomputes every gain from
+the method, with the unknown-input choice the conditions allow and the bounded-real form of
+(13), and reports the paper's qualitative findings as they come out of those designs.
+
+## 9. Figures (own model)
+
+{figure_md}
+
+## 10. Figures (paper-linear)
+
+{paper_figs}
+"""
+
+
+def _html(markdown_text: str, folder: Path) -> str:
+    import markdown
+
+    body = markdown.markdown(markdown_text, extensions=["tables", "fenced_code"])
+
+    def embed(match):
+        path = folder / match.group(1)
+        data = base64.b64encode(path.read_bytes()).decode()
+        return f'src="data:image/png;base64,{data}"'
+
+    body = re.sub(r'src="([^"]+\.png)"', embed, body)
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}"
+             "table{border-collapse:collapse;font-size:12px}td,th{border:1px solid #ccc;"
+             "padding:3px 6px}img{max-width:100%}code,pre{font-size:12px}")
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>smofdi paper "
+            f"reproduction</title><style>{style}</style></head><body>{body}</body></html>")
+
+
+def reproduce(out: str | Path = "smofdi-paper", *, duration: float = 20.0,
+              calibration_runs: int = 40, seed: int = 2022, quiet: bool = False) -> dict:
+    """Run the study and write figures, ``report.md``, ``report.html``, ``audit.json`` and
+    ``results.json`` into ``out``. Returns the paths written."""
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    studies = run_study(duration=duration, calibration_runs=calibration_runs, seed=seed,
+                        quiet=quiet)
+    figures = {"own": write_figures(studies["own"], folder),
+               "paper-linear": write_figures(studies["paper-linear"], folder / "paper-linear")}
+    audit = audit_published(load_linear_system("paper-linear"))
+    claims = qualitative_claims(studies)
+    (folder / "audit.json").write_text(json.dumps(audit + claims, indent=2))
+    results = {name: study.table() for name, study in studies.items()}
+    (folder / "results.json").write_text(json.dumps(results, indent=2, default=float))
+    text = _markdown(studies, audit, claims, figures, duration)
+    (folder / "report.md").write_text(text)
+    (folder / "report.html").write_text(_html(text, folder))
+    return {"folder": str(folder), "figures": figures, "audit": str(folder / "audit.json"),
+            "results": str(folder / "results.json"), "report": str(folder / "report.md")}
