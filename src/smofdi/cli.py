@@ -168,6 +168,21 @@ def build_parser() -> argparse.ArgumentParser:
                               help="fault-free runs per threshold calibration (40)")
     paper_parser.add_argument("--seed", type=int, default=2022)
     paper_parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    campaign_parser = sub.add_parser(
+        "campaign", help="Monte Carlo fault campaign (local threads or a Dask cluster)",
+        description="Run a campaign file; results go to OUT/chunks/*.parquet as they finish, "
+                    "then OUT/summary.json and OUT/report.html.")
+    campaign_parser.add_argument("file", nargs="?", help="campaign TOML file")
+    campaign_parser.add_argument("--example", help="a shipped campaign instead of FILE: paper, "
+                                                   "benchmark")
+    campaign_parser.add_argument("--out", required=True, help="output folder")
+    where = campaign_parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, help="local worker threads (default: all cores)")
+    where.add_argument("--scheduler", help="address of a dask.distributed scheduler")
+    campaign_parser.add_argument("--resume", action="store_true",
+                                 help="continue an interrupted campaign in OUT")
+    campaign_parser.add_argument("--runs", type=int, help="cap the number of runs")
+    campaign_parser.add_argument("--quiet", action="store_true", help="no progress bar")
     design_parser = sub.add_parser(
         "design", help="sliding mode observer design (Section 3)",
         description="Design the sliding mode observer: conditions, T1, LMIs (13)-(14), gains.")
@@ -209,6 +224,31 @@ def _paper(args: argparse.Namespace) -> int:
                         seed=args.seed, quiet=args.quiet)
     print(f"wrote {written['report']} (and report.html, audit.json, results.json, "
           f"{sum(len(v) for v in written['figures'].values())} figures) in {written['folder']}")
+    return 0
+
+
+@command("campaign")
+def _campaign(args: argparse.Namespace) -> int:
+    from .campaigns import load_campaign, run_campaign, write_summary
+
+    if bool(args.file) == bool(args.example):
+        raise ValueError("give a campaign FILE or --example NAME (one of them)")
+    if args.runs is not None and args.runs < 1:
+        raise ValueError("--runs must be at least 1")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError("--workers must be at least 1")
+    config = load_campaign(args.file or args.example)
+    try:
+        frame = run_campaign(config, args.out, workers=args.workers, scheduler=args.scheduler,
+                             resume=args.resume, runs=args.runs, progress=not args.quiet)
+    except KeyboardInterrupt:
+        print(f"interrupted: finished chunks are stored in {args.out}; rerun with --resume",
+              file=sys.stderr)
+        return 130
+    summary = write_summary(frame, args.out)
+    print(json.dumps({k: summary[k] for k in ("runs", "completed", "diverged", "failed",
+                                              "false_alarm_rate", "detection_probability",
+                                              "isolation_accuracy")}, default=float))
     return 0
 
 

@@ -5,5 +5,6 @@ from .linear import LinearLoop, LinearSimulation, simulate_linear
 from .results import ObserverResult, SimulationResult, Status
 from .scenario import MANEUVERS, Maneuver, ManeuverComponent, Scenario, Uncertainty, maneuver
 
-__all__ = ["Simulator", "LinearLoop", "LinearSimulation", "simulate_linear", "SimulationResult", "ObserverResult", "Status", "Scenario",
-           "Uncertainty", "Maneuver", "ManeuverComponent", "MANEUVERS", "maneuver"]
+__all__ = ["Simulator", "LinearLoop", "LinearSimulation", "simulate_linear", "SimulationResult",
+           "ObserverResult", "Status", "Scenario", "Uncertainty", "Maneuver",
+           "ManeuverComponent", "MANEUVERS", "maneuver"]

@@ -1,0 +1,198 @@
+"""Campaign files (TOML): the scenario grid, random dispersions, detector settings.
+
+Validated on load, before any run starts; every error names the key::
+
+    [campaign]      name, seed, runs, duration, dt, maneuver, chunk_size
+    [model]         aero, vehicle (optional)
+    [detector]      calibration_runs, false_alarm_rate, margin, sigma
+    [faults]        kinds, actuators, stuck_values, ploe_effectiveness, bias_values,
+                    onset = [a, b] (uniform) or a list, fault_duration, fault_free_fraction
+    [dispersion]    initial_state_std (6), eta_amplitude = [a, b], noise_std (4),
+                    mass_scale = [a, b]
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from .._config import check_keys, read_toml, require_number
+from ..errors import ConfigError
+
+__all__ = ["CampaignConfig", "load_campaign", "campaign_from_dict"]
+
+_KINDS = ("stuck", "ploe", "bias")
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    name: str
+    seed: int
+    runs: int
+    duration: float = 20.0
+    dt: float = 0.01
+    maneuver: str = "none"
+    chunk_size: int = 25
+    aero: str = "winged-cone"
+    vehicle: str = "winged-cone"
+    calibration_runs: int = 40
+    false_alarm_rate: float = 0.01
+    margin: float = 2.0
+    sigma: float = 1e-3
+    kinds: tuple[str, ...] = ("stuck", "ploe")
+    actuators: tuple[int, ...] = (1, 2, 3, 4)
+    stuck_values: tuple[float, ...] = (0.006,)
+    ploe_effectiveness: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8)
+    bias_values: tuple[float, ...] = (0.004,)
+    onset: tuple[float, ...] = (5.0,)
+    onset_range: bool = False
+    fault_duration: float = 5.0
+    fault_free_fraction: float = 0.2
+    initial_state_std: tuple[float, ...] = (0.01, 0.01, 0.01, 0.005, 0.005, 0.005)
+    eta_amplitude: tuple[float, float] = (0.01, 0.01)
+    noise_std: tuple[float, ...] | None = None
+    mass_scale: tuple[float, float] = (1.0, 1.0)
+    source: str = field(default="", compare=False)
+
+    def digest(self) -> str:
+        """Hash of everything that determines the results (not ``runs`` or the source)."""
+        payload = asdict(self)
+        payload.pop("source")
+        payload.pop("runs")
+        return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _numbers(value, where, size=None, positive=False, nonnegative=False):
+    if not isinstance(value, list) or not value:
+        raise ConfigError(f"{where}: expected a non-empty list of numbers")
+    numbers = tuple(require_number(v, where, positive=positive) for v in value)
+    if nonnegative and any(v < 0 for v in numbers):
+        raise ConfigError(f"{where}: values must be >= 0")
+    if size is not None and len(numbers) != size:
+        raise ConfigError(f"{where}: expected {size} numbers, got {len(numbers)}")
+    return numbers
+
+
+def _range(value, where):
+    low, high = _numbers(value, where, size=2)
+    if low > high:
+        raise ConfigError(f"{where}: expected [low, high] with low <= high")
+    return low, high
+
+
+def _integer(value, where, minimum=1):
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"{where}: expected an integer >= {minimum}, got {value!r}")
+    return value
+
+
+def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
+    """Validate a parsed campaign file."""
+    check_keys(data, source, {"campaign", "faults"}, {"model", "detector", "dispersion"})
+    c = data["campaign"]
+    check_keys(c, f"{source} [campaign]", {"name", "seed", "runs"},
+               {"duration", "dt", "maneuver", "chunk_size"})
+    kw: dict = {"name": str(c["name"]), "seed": _integer(c["seed"], "[campaign] seed", 0),
+                "runs": _integer(c["runs"], "[campaign] runs"), "source": source}
+    for key in ("duration", "dt"):
+        if key in c:
+            kw[key] = require_number(c[key], f"[campaign] {key}", positive=True)
+    if kw.get("dt", 0.01) > kw.get("duration", 20.0):
+        raise ConfigError("[campaign] dt must not exceed the duration")
+    if "maneuver" in c:
+        if c["maneuver"] not in ("none", "doublet", "sines"):
+            raise ConfigError(f"[campaign] maneuver: expected none, doublet or sines, got "
+                              f"{c['maneuver']!r}")
+        kw["maneuver"] = c["maneuver"]
+    if "chunk_size" in c:
+        kw["chunk_size"] = _integer(c["chunk_size"], "[campaign] chunk_size")
+    model = data.get("model", {})
+    check_keys(model, f"{source} [model]", set(), {"aero", "vehicle"})
+    kw.update({k: str(v) for k, v in model.items()})
+    det = data.get("detector", {})
+    check_keys(det, f"{source} [detector]", set(),
+               {"calibration_runs", "false_alarm_rate", "margin", "sigma"})
+    if "calibration_runs" in det:
+        kw["calibration_runs"] = _integer(det["calibration_runs"], "[detector] calibration_runs", 2)
+    if "false_alarm_rate" in det:
+        rate = require_number(det["false_alarm_rate"], "[detector] false_alarm_rate")
+        if not 0 <= rate < 1:
+            raise ConfigError("[detector] false_alarm_rate must lie in [0, 1)")
+        kw["false_alarm_rate"] = rate
+    for key in ("margin", "sigma"):
+        if key in det:
+            kw[key] = require_number(det[key], f"[detector] {key}", positive=True)
+    f = data["faults"]
+    check_keys(f, f"{source} [faults]", {"kinds", "actuators"},
+               {"stuck_values", "ploe_effectiveness", "bias_values", "onset", "onset_range",
+                "fault_duration", "fault_free_fraction"})
+    kinds = f["kinds"]
+    if not isinstance(kinds, list) or not kinds or any(k not in _KINDS for k in kinds):
+        raise ConfigError(f"[faults] kinds: expected a list drawn from {list(_KINDS)}, got "
+                          f"{kinds!r}")
+    kw["kinds"] = tuple(kinds)
+    actuators = f["actuators"]
+    if not isinstance(actuators, list) or not actuators or any(
+            isinstance(a, bool) or not isinstance(a, int) or not 1 <= a <= 4 for a in actuators):
+        raise ConfigError(f"[faults] actuators: expected a list of integers 1..4, got "
+                          f"{actuators!r}")
+    kw["actuators"] = tuple(actuators)
+    for key in ("stuck_values", "bias_values"):
+        if key in f:
+            kw[key] = _numbers(f[key], f"[faults] {key}")
+    if "ploe_effectiveness" in f:
+        values = _numbers(f["ploe_effectiveness"], "[faults] ploe_effectiveness")
+        if any(not 0 <= v <= 1 for v in values):
+            raise ConfigError("[faults] ploe_effectiveness: each lambda must lie in [0, 1]")
+        kw["ploe_effectiveness"] = values
+    if "onset" in f:
+        kw["onset"] = _numbers(f["onset"], "[faults] onset", nonnegative=True)
+    if "onset_range" in f:
+        if not isinstance(f["onset_range"], bool):
+            raise ConfigError("[faults] onset_range: expected true (onset = [a, b] uniform) or "
+                              "false (onset = a list to choose from)")
+        kw["onset_range"] = f["onset_range"]
+        if kw["onset_range"]:
+            _range(list(kw.get("onset", (5.0,))), "[faults] onset")
+    if "fault_duration" in f:
+        kw["fault_duration"] = require_number(f["fault_duration"], "[faults] fault_duration",
+                                              positive=True)
+    if "fault_free_fraction" in f:
+        value = require_number(f["fault_free_fraction"], "[faults] fault_free_fraction")
+        if not 0 <= value <= 1:
+            raise ConfigError("[faults] fault_free_fraction must lie in [0, 1]")
+        kw["fault_free_fraction"] = value
+    duration = kw.get("duration", 20.0)
+    if max(kw.get("onset", (5.0,))) >= duration:
+        raise ConfigError(f"[faults] onset must be before the end of the run ({duration} s)")
+    d = data.get("dispersion", {})
+    check_keys(d, f"{source} [dispersion]", set(),
+               {"initial_state_std", "eta_amplitude", "noise_std", "mass_scale"})
+    if "initial_state_std" in d:
+        kw["initial_state_std"] = _numbers(d["initial_state_std"], "[dispersion] initial_state_std",
+                                           size=6, nonnegative=True)
+    if "eta_amplitude" in d:
+        kw["eta_amplitude"] = _range(d["eta_amplitude"], "[dispersion] eta_amplitude")
+    if "noise_std" in d:
+        kw["noise_std"] = _numbers(d["noise_std"], "[dispersion] noise_std", size=4,
+                                   nonnegative=True)
+    if "mass_scale" in d:
+        low, high = _range(d["mass_scale"], "[dispersion] mass_scale")
+        if low <= 0:
+            raise ConfigError("[dispersion] mass_scale must be positive")
+        kw["mass_scale"] = (low, high)
+    if not math.isfinite(kw.get("fault_duration", 5.0)):
+        raise ConfigError("[faults] fault_duration must be finite")
+    return CampaignConfig(**kw)
+
+
+def load_campaign(name_or_path: str | Path) -> CampaignConfig:
+    """A shipped example (``paper``, ``benchmark``) or a TOML file."""
+    data, origin = read_toml(name_or_path, "campaigns")
+    return campaign_from_dict(data, origin)

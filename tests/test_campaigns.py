@@ -1,0 +1,205 @@
+"""Campaigns: validation before any run, resumable store, local = Dask, lost workers."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from smofdi.campaigns import draw_run, load_campaign, run_campaign, summarise_campaign
+from smofdi.errors import ConfigError
+
+SMALL = """
+[campaign]
+name = "small"
+seed = 11
+runs = {runs}
+duration = 8.0
+dt = 0.01
+chunk_size = 2
+
+[detector]
+calibration_runs = 4
+
+[faults]
+kinds = ["stuck", "ploe"]
+actuators = [1, 2, 3, 4]
+stuck_values = [0.006]
+ploe_effectiveness = [0.2]
+onset = [4.0]
+fault_duration = 3.0
+fault_free_fraction = 0.25
+
+[dispersion]
+eta_amplitude = [0.005, 0.015]
+mass_scale = [0.99, 1.01]
+"""
+
+
+@pytest.fixture
+def campaign_file(tmp_path):
+    path = tmp_path / "small.toml"
+    path.write_text(SMALL.format(runs=12))
+    return path
+
+
+def cli(*args, **kwargs):
+    return subprocess.Popen([sys.executable, "-m", "smofdi.cli", "campaign", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kwargs)
+
+
+def same_rows(a: pd.DataFrame, b: pd.DataFrame) -> None:
+    assert list(a.run) == list(b.run)
+    pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True))
+
+
+@pytest.mark.parametrize("mutate, key", [
+    (lambda t: t.replace('kinds = ["stuck", "ploe"]', 'kinds = ["stuck", "jam"]'), "kinds"),
+    (lambda t: t.replace("chunk_size = 2", "chunk_sise = 2"), "chunk_sise"),
+    (lambda t: t.replace("ploe_effectiveness = [0.2]", "ploe_effectiveness = [1.2]"),
+     "ploe_effectiveness"),
+    (lambda t: t.replace("onset = [4.0]", "onset = [9.0]"), "onset"),
+    (lambda t: t.replace("runs = 12", "runs = 0"), "runs"),
+])
+def test_malformed_campaign_is_rejected_before_any_run(tmp_path, campaign_file, mutate, key):
+    campaign_file.write_text(mutate(campaign_file.read_text()))
+    with pytest.raises(ConfigError, match=key):
+        load_campaign(campaign_file)
+    out = tmp_path / "out"
+    done = cli(str(campaign_file), "--out", str(out), "--quiet")
+    _, stderr = done.communicate(timeout=120)
+    assert done.returncode == 2 and key in stderr
+    assert not (out / "chunks").exists()
+
+
+def test_draws_depend_only_on_seed_and_run(campaign_file):
+    config = load_campaign(campaign_file)
+    assert draw_run(config, 5) == draw_run(config, 5)
+    assert draw_run(config, 5) != draw_run(config, 6)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The uninterrupted local campaign."""
+    folder = tmp_path_factory.mktemp("campaign")
+    path = folder / "small.toml"
+    path.write_text(SMALL.format(runs=12))
+    frame = run_campaign(load_campaign(path), folder / "reference", workers=2, progress=False)
+    return path, frame
+
+
+def test_campaign_rows_and_summary(reference):
+    _, frame = reference
+    assert len(frame) == 12 and sorted(frame.run) == list(range(12))
+    assert set(frame.status) <= {"completed", "diverged"}
+    summary = summarise_campaign(frame)
+    assert summary["runs"] == 12 and summary["failed"] == 0
+    stuck = frame[(frame.kind == "stuck") & frame.detected]
+    assert (stuck.delay < 0.1).all()
+
+
+def test_sigkilled_campaign_resumes_to_the_same_rows(tmp_path, reference):
+    path, expected = reference
+    out = tmp_path / "killed"
+    process = cli(str(path), "--out", str(out), "--workers", "1", "--quiet")
+    deadline = time.time() + 240
+    while time.time() < deadline:
+        if len(list((out / "chunks").glob("chunk-*.parquet"))) >= 2 if (out / "chunks").exists() \
+                else False:
+            break
+        time.sleep(0.05)
+    process.send_signal(signal.SIGKILL)
+    process.wait(timeout=30)
+    stored = len(list((out / "chunks").glob("chunk-*.parquet")))
+    assert 2 <= stored < 6, "the runner should have been killed part-way"
+    again = cli(str(path), "--out", str(out), "--quiet")
+    _, err = again.communicate(timeout=120)
+    assert again.returncode == 2 and "--resume" in err  # refuses to overwrite
+    resumed = cli(str(path), "--out", str(out), "--resume", "--quiet")
+    _, err = resumed.communicate(timeout=300)
+    assert resumed.returncode == 0, err
+    frame = pd.read_parquet(out / "chunks").sort_values("run").reset_index(drop=True)
+    assert list(frame.run) == list(range(12))  # every run exactly once
+    same_rows(frame, expected)
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    pytest.importorskip("distributed")
+    scheduler_file = tmp_path / "scheduler.json"
+    dask = shutil.which("dask", path=os.path.dirname(sys.executable)) or shutil.which("dask")
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    scheduler = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0",
+                                  "--no-dashboard", "--scheduler-file", str(scheduler_file)],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    workers = []
+    try:
+        deadline = time.time() + 60
+        while not scheduler_file.exists() and time.time() < deadline:
+            time.sleep(0.1)
+        for _ in range(2):
+            workers.append(subprocess.Popen(
+                [dask, "worker", "--scheduler-file", str(scheduler_file), "--nthreads", "1",
+                 "--nworkers", "1", "--no-dashboard", "--no-nanny"],
+                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env))
+        from distributed import Client
+
+        with Client(scheduler_file=str(scheduler_file), timeout=60) as client:
+            client.wait_for_workers(2, timeout=60)
+            address = client.scheduler.address
+        yield address, workers
+    finally:
+        for p in workers + [scheduler]:
+            if p.poll() is None:
+                p.kill()
+                p.wait(timeout=30)
+
+
+def test_dask_campaign_equals_the_local_one_and_survives_a_lost_worker(tmp_path, reference,
+                                                                        dask_cluster):
+    path, expected = reference
+    address, workers = dask_cluster
+    config = load_campaign(path)
+    # the threshold of the local campaign is reused through its manifest: same results
+    out = tmp_path / "dask"
+    shutil.copytree(expected_folder(path), out)
+    shutil.rmtree(out / "chunks")
+    (out / "chunks").mkdir()
+
+    import threading
+
+    def kill_one_worker():
+        while len(list((out / "chunks").glob("chunk-*.parquet"))) < 1:
+            time.sleep(0.05)
+        workers[0].send_signal(signal.SIGKILL)
+
+    killer = threading.Thread(target=kill_one_worker, daemon=True)
+    killer.start()
+    frame = run_campaign(config, out, scheduler=address, resume=True, progress=False)
+    killer.join(timeout=5)
+    assert workers[0].poll() is not None  # the worker really died mid-campaign
+    assert list(frame.run) == list(range(12))
+    same_rows(frame, expected)
+
+
+def expected_folder(path):
+    return path.parent / "reference"
+
+
+def test_failed_runs_are_recorded_not_fatal(reference):
+    from smofdi.campaigns.runner import _one
+
+    path, _ = reference
+    config = load_campaign(path)
+    from smofdi.detection.decision import Threshold
+
+    spec = draw_run(config, 0)
+    spec["x0_0"] = float("nan")  # an invalid initial state: the run fails, the row stays
+    row = _one(config, Threshold(1.0, 0.01), spec)
+    assert row["status"] == "failed" and "initial_state" in row["message"]
+    assert np.isnan(row["x0_0"])
