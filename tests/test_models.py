@@ -314,3 +314,13 @@ def test_linear_model_defaults_and_statespace(linear):
 def test_winged_cone_linearisation_is_pitch_and_directionally_unstable(linear):
     # section 5.2: mz_alpha > 0 and Cn_beta < 0 at Mach 15
     assert np.max(np.linalg.eigvals(linear.A).real) > 0.5
+
+
+def test_with_vehicle_equals_a_fresh_build(model, rng):
+    from dataclasses import replace
+
+    heavier = replace(model.vehicle, mass=model.vehicle.mass * 1.02)
+    fast = model.with_vehicle(heavier)
+    fresh = HSVModel.build(heavier, model.aero)
+    x, u = rng.normal(scale=0.02, size=6), rng.normal(scale=0.02, size=4)
+    np.testing.assert_allclose(fast.dynamics(0, x, u), fresh.dynamics(0, x, u), rtol=1e-13)

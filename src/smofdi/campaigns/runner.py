@@ -104,11 +104,7 @@ def _simulator(config, spec, loop, nominal: Simulator) -> Simulator:
         return nominal
     # model dispersion: the plant's mass differs; controller and observers stay nominal
     vehicle = replace(loop.model.vehicle, mass=loop.model.vehicle.mass * spec["mass_scale"])
-    plant = HSVModel.build(vehicle, loop.model.aero, mach=loop.model.condition.mach,
-                           altitude=loop.model.condition.altitude,
-                           atmosphere=loop.model.condition.atmosphere,
-                           euler_terms=loop.model.euler_terms)
-    return replace(nominal, model=plant)
+    return replace(nominal, model=loop.model.with_vehicle(vehicle))
 
 
 def _one(config, threshold, spec) -> dict:

@@ -231,6 +231,26 @@ class HSVModel:
         current.update({k: v for k, v in overrides.items() if k in keys})
         return HSVModel.build(self.vehicle, self.aero, **current)
 
+    def with_vehicle(self, vehicle: Vehicle) -> HSVModel:
+        """The same coefficient set and flight condition for another mass and inertia (a
+        dispersed plant); the compiled coefficient tables are reused."""
+        from dataclasses import replace
+
+        if (vehicle.S, vehicle.L) != (self.vehicle.S, self.vehicle.L):
+            return HSVModel.build(vehicle, self.aero, mach=self.condition.mach,
+                                  altitude=self.condition.altitude,
+                                  atmosphere=self.condition.atmosphere,
+                                  euler_terms=self.euler_terms)
+        c = self.condition
+        gravity = vehicle.mass * vehicle.g0 * (vehicle.r0 / (vehicle.r0 + c.altitude)) ** 2
+        params = self.params.copy()
+        params[P_MASS] = vehicle.mass
+        params[P_JXX], params[P_JYY], params[P_JZZ] = vehicle.Jxx, vehicle.Jyy, vehicle.Jzz
+        params[P_G] = gravity
+        params.setflags(write=False)
+        return replace(self, vehicle=vehicle, condition=replace(c, gravity=gravity),
+                       params=params)
+
     # ------------------------------------------------------------------ evaluation
     def workspace(self, dtype=np.float64):
         """Scratch arrays ``(v, pw, c, out)`` for :func:`hsv_rhs`."""

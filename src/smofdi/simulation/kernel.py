@@ -86,7 +86,7 @@ def observers_rhs(s, offset, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu,
             for r in range(p):
                 acc += oHy[o, j, r] * y[r]
             xh[j] = acc
-            rec_xhat[o, j] = acc
+        rec_xhat[o, :] = xh
         for r in range(p):  # e_y = y - C xhat
             acc = y[r]
             for j in range(n):
@@ -111,7 +111,10 @@ def observers_rhs(s, offset, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu,
             for i in range(m):
                 acc += oBu[o, q, i] * uc[i]
             for r in range(p):
-                acc += oKy[o, q, r] * y[r] + oGn[o, q, r] * nu[r]
+                acc += oKy[o, q, r] * y[r]
+            if orho[o] > 0.0:
+                for r in range(p):
+                    acc += oGn[o, q, r] * nu[r]
             ds[offset + q] = acc
         offset += nz
 

@@ -1,0 +1,68 @@
+"""Benchmark: campaign throughput (runs/s) with 1 and 2 local workers and on a 2-worker local
+Dask cluster started here, and the projected time of the 10,000-run paper campaign.
+
+    python benchmarks/campaign.py [--runs 120] [--full]
+
+``--full`` runs the whole 10,000-run paper campaign on 2 local workers instead of projecting.
+Prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from dataclasses import replace
+
+from smofdi.campaigns import load_campaign, run_campaign
+from smofdi.campaigns.runner import _context, prepare
+
+
+def timed_campaign(config, runs, **kwargs) -> float:
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        frame = run_campaign(config, out, runs=runs, progress=False, **kwargs)
+        seconds = time.perf_counter() - start
+    assert len(frame) == runs
+    return seconds
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--runs", type=int, default=120)
+    parser.add_argument("--full", action="store_true")
+    args = parser.parse_args()
+    config = replace(load_campaign("paper"), runs=10_000)
+    start = time.perf_counter()
+    prepare(config)  # observers designed, threshold calibrated: paid once per campaign
+    prepare_s = time.perf_counter() - start
+    _context(config)
+    results = {"campaign": "paper (stuck + PLOE on every actuator, dispersions)",
+               "prepare_s": prepare_s, "runs_measured": args.runs}
+    for workers in (1, 2):
+        seconds = timed_campaign(config, args.runs, workers=workers)
+        results[f"throughput_{workers}_local"] = args.runs / seconds
+    results["scaling_1_to_2"] = results["throughput_2_local"] / results["throughput_1_local"]
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        client.run(lambda: None)
+        warm = timed_campaign(config, 2 * config.chunk_size, scheduler=cluster.scheduler_address)
+        seconds = timed_campaign(config, args.runs, scheduler=cluster.scheduler_address)
+        results["throughput_2_dask"] = args.runs / seconds
+        results["dask_warmup_s"] = warm
+    projected = prepare_s + 10_000 / results["throughput_2_local"]
+    results["paper_10000_projected_s"] = projected
+    if args.full:
+        results["paper_10000_measured_s"] = prepare_s + timed_campaign(config, 10_000, workers=2)
+    results["target_10000_under_300_s"] = bool(
+        results.get("paper_10000_measured_s", projected) < 300)
+    results["cpu_count"] = os.cpu_count()
+    print(json.dumps(results, indent=2))
+
+
+if __name__ == "__main__":
+    main()
