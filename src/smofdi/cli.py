@@ -183,6 +183,15 @@ def build_parser() -> argparse.ArgumentParser:
                                  help="continue an interrupted campaign in OUT")
     campaign_parser.add_argument("--runs", type=int, help="cap the number of runs")
     campaign_parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    compare_parser = sub.add_parser(
+        "compare", help="the SMO against Luenberger, Kalman and unknown-input observers",
+        description="Fly a campaign's draws with every observer in the loop and compare "
+                    "detection probability, false alarms, delay, isolation and estimation.")
+    compare_parser.add_argument("file", nargs="?", help="campaign TOML file")
+    compare_parser.add_argument("--example", help="a shipped campaign instead of FILE")
+    compare_parser.add_argument("--out", required=True, help="output folder")
+    compare_parser.add_argument("--runs", type=int, help="cap the number of runs")
+    compare_parser.add_argument("--workers", type=int, help="worker threads (default all cores)")
     design_parser = sub.add_parser(
         "design", help="sliding mode observer design (Section 3)",
         description="Design the sliding mode observer: conditions, T1, LMIs (13)-(14), gains.")
@@ -249,6 +258,21 @@ def _campaign(args: argparse.Namespace) -> int:
     print(json.dumps({k: summary[k] for k in ("runs", "completed", "diverged", "failed",
                                               "false_alarm_rate", "detection_probability",
                                               "isolation_accuracy")}, default=float))
+    return 0
+
+
+@command("compare")
+def _compare(args: argparse.Namespace) -> int:
+    from .campaigns import load_campaign
+    from .campaigns.compare import compare, comparison_table
+
+    if bool(args.file) == bool(args.example):
+        raise ValueError("give a campaign FILE or --example NAME (one of them)")
+    if args.runs is not None and args.runs < 1:
+        raise ValueError("--runs must be at least 1")
+    config = load_campaign(args.file or args.example)
+    frame = compare(config, args.out, runs=args.runs, workers=args.workers)
+    print(comparison_table(frame).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     return 0
 
 

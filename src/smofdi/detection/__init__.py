@@ -5,9 +5,9 @@ from .estimation import FaultEstimate, estimate_fault
 from .isolation import Isolation, isolate
 from .metrics import RunMetrics, run_metrics, summarise
 from .residuals import evaluate, injection_residual, moving_rms, output_residual, unmatched_residual
-from .scheme import DetectorSettings, Diagnosis, FDIScheme, build_scheme
+from .scheme import DetectorSettings, Diagnosis, FDIScheme, ResidualDetector, build_scheme
 
 __all__ = ["Alarm", "Threshold", "calibrate_threshold", "decide", "FaultEstimate",
            "estimate_fault", "Isolation", "isolate", "RunMetrics", "run_metrics", "summarise",
            "evaluate", "injection_residual", "moving_rms", "output_residual", "unmatched_residual",
-           "DetectorSettings", "Diagnosis", "FDIScheme", "build_scheme"]
+           "DetectorSettings", "Diagnosis", "FDIScheme", "ResidualDetector", "build_scheme"]

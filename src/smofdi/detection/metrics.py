@@ -60,8 +60,9 @@ def run_metrics(faults, alarm_time: float | None, isolated: int | None = None,
     delay = alarm_time - fault.start if detected else None
     correct = None
     error = None
-    if detected:
+    if detected and (isolated is not None or candidates):  # None: no isolation attempted
         correct = isolated == fault.actuator or fault.actuator in candidates
+    if detected:
         truth = _truth(fault)
         if estimate is not None and truth is not None:
             value = estimate.lam if fault.kind == "ploe" else estimate.offset

@@ -19,9 +19,10 @@ from .decision import Alarm, Threshold, calibrate_threshold, command_activity, d
 from .estimation import FaultEstimate, estimate_fault
 from .isolation import Isolation, isolate
 from .metrics import RunMetrics, run_metrics
-from .residuals import evaluate, injection_residual
+from .residuals import evaluate, injection_residual, output_residual
 
-__all__ = ["DetectorSettings", "Diagnosis", "FDIScheme", "build_scheme", "DETECTOR_BOUNDS"]
+__all__ = ["DetectorSettings", "Diagnosis", "FDIScheme", "ResidualDetector", "build_scheme",
+           "DETECTOR_BOUNDS"]
 
 #: Bounds of eq. (24) for the HSV observers: faults (with the loop's reaction) up to 0.1 rad.
 DETECTOR_BOUNDS = {"tau": 0.1, "kappa": 0.01, "Theta": 0.01, "rho0": 0.01}
@@ -94,46 +95,27 @@ class Diagnosis:
         }
 
 
-@dataclass(frozen=True)
-class FDIScheme:
-    """Detector observer + isolation bank + settings (+ a calibrated threshold)."""
+class _Thresholded:
+    """Residual evaluation, calibration and alarms shared by every detector."""
 
-    detector: SMODesign
-    bank: dict[int, SMODesign]
-    settings: DetectorSettings = field(default_factory=DetectorSettings)
-    threshold: Threshold | None = None
-
-    def observers(self) -> list[SMODesign]:
-        return [self.detector] + [self.bank[i] for i in sorted(self.bank)]
+    def raw_residual(self, result) -> np.ndarray:  # pragma: no cover - overridden
+        raise NotImplementedError
 
     def evaluate(self, result) -> tuple[np.ndarray, np.ndarray]:
         """``(evaluated residual, command activity)`` of a run, time first."""
         s = self.settings
-        raw = injection_residual(result.observers[self.detector.name], self.detector)
-        return (evaluate(result.t, raw, s.evaluation, s.window),
+        return (evaluate(result.t, self.raw_residual(result), s.evaluation, s.window),
                 command_activity(result.t, result.u_c, s.activity_window))
 
-    def diagnose(self, result) -> Diagnosis:
-        """Detect, isolate and estimate from one simulation result."""
+    def alarms(self, result) -> tuple[np.ndarray, np.ndarray, list[Alarm]]:
         if self.threshold is None:
-            raise ValueError("the scheme has no threshold: call calibrate() first or give one")
+            raise ValueError("the detector has no threshold: call calibrate() first or give one")
         s = self.settings
-        t = result.t
         residual, activity = self.evaluate(result)
         threshold = self.threshold.values(activity)
-        alarms = decide(t, residual, threshold, residual=f"{self.detector.name}.injection",
+        alarms = decide(result.t, residual, threshold, residual=self.residual_name,
                         arming_time=s.arming_time, persistence=s.persistence, latch=s.latch)
-        isolation = estimate = None
-        if alarms and self.bank:
-            start = alarms[0].time
-            results = {i: result.observers[d.name] for i, d in self.bank.items()}
-            isolation = isolate(t, results, self.bank, start, s.isolation_window)
-            if isolation.actuator is not None:
-                i = isolation.actuator
-                inside = (t >= start) & (t <= start + s.estimation_window)
-                estimate = estimate_fault(results[i].fault_estimate[inside, 0],
-                                          result.u_c[inside, i - 1])
-        return Diagnosis(t, residual, threshold, alarms, isolation, estimate)
+        return residual, threshold, alarms
 
     def peak(self, result, reference: float = np.inf) -> float:
         """Largest normalised residual after the arming time (for calibration)."""
@@ -142,7 +124,7 @@ class FDIScheme:
         return float(np.max(residual[armed] / (1.0 + activity[armed] / reference)))
 
     def calibrate(self, results, false_alarm_rate: float = 0.01, margin: float = 2.0,
-                  adaptive: bool = True, reference: float = 0.01) -> FDIScheme:
+                  adaptive: bool = True, reference: float = 0.01):
         """A copy with a threshold calibrated on fault-free ``results``.
 
         ``reference`` [rad] is the command RMS at which the adaptive threshold doubles.
@@ -155,6 +137,67 @@ class FDIScheme:
         ref = reference if adaptive else np.inf
         peaks = [self.peak(r, ref) for r in results]
         return replace(self, threshold=calibrate_threshold(peaks, false_alarm_rate, margin, ref))
+
+
+@dataclass(frozen=True)
+class FDIScheme(_Thresholded):
+    """Detector observer + isolation bank + settings (+ a calibrated threshold)."""
+
+    detector: SMODesign
+    bank: dict[int, SMODesign]
+    settings: DetectorSettings = field(default_factory=DetectorSettings)
+    threshold: Threshold | None = None
+
+    @property
+    def residual_name(self) -> str:
+        return f"{self.detector.name}.injection"
+
+    def observers(self) -> list[SMODesign]:
+        return [self.detector] + [self.bank[i] for i in sorted(self.bank)]
+
+    def raw_residual(self, result) -> np.ndarray:
+        return injection_residual(result.observers[self.detector.name], self.detector)
+
+    def diagnose(self, result) -> Diagnosis:
+        """Detect, isolate and estimate from one simulation result."""
+        s = self.settings
+        t = result.t
+        residual, threshold, alarms = self.alarms(result)
+        isolation = estimate = None
+        if alarms and self.bank:
+            start = alarms[0].time
+            results = {i: result.observers[d.name] for i, d in self.bank.items()}
+            isolation = isolate(t, results, self.bank, start, s.isolation_window)
+            if isolation.actuator is not None:
+                i = isolation.actuator
+                inside = (t >= start) & (t <= start + s.estimation_window)
+                estimate = estimate_fault(results[i].fault_estimate[inside, 0],
+                                          result.u_c[inside, i - 1])
+        return Diagnosis(t, residual, threshold, alarms, isolation, estimate)
+
+
+@dataclass(frozen=True)
+class ResidualDetector(_Thresholded):
+    """Detection from one observer's output error ``||e_y||`` (the baselines' residual);
+    no isolation or estimation."""
+
+    observer: object
+    settings: DetectorSettings = field(default_factory=DetectorSettings)
+    threshold: Threshold | None = None
+
+    @property
+    def residual_name(self) -> str:
+        return f"{self.observer.name}.output_error"
+
+    def observers(self) -> list:
+        return [self.observer]
+
+    def raw_residual(self, result) -> np.ndarray:
+        return output_residual(result.observers[self.observer.name])
+
+    def diagnose(self, result) -> Diagnosis:
+        residual, threshold, alarms = self.alarms(result)
+        return Diagnosis(result.t, residual, threshold, alarms, None, None)
 
 
 def _choose_detector_input(A, B, C, D) -> str:

@@ -109,6 +109,29 @@ def _case_table(study: ModelStudy) -> str:
     return "\n".join(lines)
 
 
+def _comparison(study: ModelStudy) -> str:
+    names = list(study.baselines)
+    if not names:
+        return "(no baseline observers in this study)"
+    header = "| case | SMO | " + " | ".join(names) + " |"
+    lines = [header, "|" + "---|" * (2 + len(names))]
+    for case in CASES:
+        if case.key not in study.baseline_diagnoses:
+            continue
+        cells = []
+        for d in [study.diagnoses[case.key]] + [study.baseline_diagnoses[case.key][n]
+                                                for n in names]:
+            m = d.metrics(case.faults)
+            if not case.faults:
+                cells.append("false alarm" if m.false_alarm else "no alarm")
+            elif m.false_alarm:
+                cells.append(f"false alarm at {d.detection_time:.3f} s")
+            else:
+                cells.append(f"{m.delay:.3f} s" if m.detected else "missed")
+        lines.append(f"| {case.title} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def _smallest_ploe(study: ModelStudy) -> str:
     lines = ["| manoeuvre | smallest detected loss | lambda_hat of it |", "|---|---|---|"]
     for maneuver in ("none", "sines", "doublet"):
@@ -232,6 +255,12 @@ the outputs do not measure, at trim where the observers start). Faults act over 
 Smallest detectable PLOE on input 2 against the excitation (the paper's future-work item 1):
 
 {_smallest_ploe(own)}
+
+Comparison with the baseline observers on the same flights (detection delay; Luenberger
+with poles -1..-6, steady-state Kalman filter for eta, unknown-input observer decoupled
+from eta; each threshold calibrated on the same fault-free runs; the baselines detect only):
+
+{_comparison(own)}
 
 ## 6. The printed linear model (`paper-linear`)
 

@@ -75,6 +75,8 @@ class ModelStudy:
     runners: dict = field(default_factory=dict)  # maneuver -> Simulator / LinearLoop
     results: dict = field(default_factory=dict)  # case key -> SimulationResult
     diagnoses: dict = field(default_factory=dict)  # case key -> Diagnosis
+    baselines: dict = field(default_factory=dict)  # name -> calibrated ResidualDetector
+    baseline_diagnoses: dict = field(default_factory=dict)  # case key -> {name: Diagnosis}
     loop: ClosedLoop | None = None
     linear: object = None
     lqr: object = None
@@ -120,18 +122,27 @@ def _run_cases(study: ModelStudy, duration: float, dt: float, tick) -> None:
         result = runner.run(scenario)
         study.results[case.key] = result
         study.diagnoses[case.key] = study.schemes[case.maneuver].diagnose(result)
+        if case.maneuver == "none" and study.baselines:
+            study.baseline_diagnoses[case.key] = {
+                name: detector.diagnose(result) for name, detector in study.baselines.items()}
     tick(f"{study.name}: {len(study.results)} fault cases simulated")
 
 
 def _calibrate(study: ModelStudy, scheme: FDIScheme, make_runner, runs: int, duration: float,
-               dt: float, seed: int, maneuvers) -> None:
+               dt: float, seed: int, maneuvers, baselines: dict | None = None) -> None:
+    """Calibrate the scheme per manoeuvre (and the baselines without manoeuvre) on the same
+    fault-free runs."""
+    extra = [o for d in (baselines or {}).values() for o in d.observers()]
     for k, maneuver in enumerate(maneuvers):
-        runner = make_runner(scheme)
+        runner = make_runner(scheme, extra if maneuver == "none" else [])
         rng = np.random.default_rng(seed + k)
-        calibration = [Scenario(duration=duration, dt=dt, initial_state=random_initial_state(rng),
-                                maneuver=maneuver) for _ in range(runs)]
-        study.schemes[maneuver] = scheme.calibrate(runner.run_batch(calibration))
+        calibration = runner.run_batch([
+            Scenario(duration=duration, dt=dt, initial_state=random_initial_state(rng),
+                     maneuver=maneuver) for _ in range(runs)])
+        study.schemes[maneuver] = scheme.calibrate(calibration)
         study.runners[maneuver] = runner
+        if maneuver == "none" and baselines:
+            study.baselines = {name: d.calibrate(calibration) for name, d in baselines.items()}
 
 
 def run_study(duration: float = 20.0, calibration_runs: int = 40, seed: int = 2022,
@@ -151,9 +162,12 @@ def run_study(duration: float = 20.0, calibration_runs: int = 40, seed: int = 20
     own = ModelStudy("own", "nonlinear HSV, winged-cone coefficients, design recomputed")
     own.loop, own.linear, own.lqr = loop, loop.linear, loop.lqr
     tick(f"own model: trimmed (residual {loop.trim.residual:.1e}), linearised, LQR designed")
-    scheme = build_scheme(loop.linear)
-    _calibrate(own, scheme, lambda s: loop.simulator(observers=s.observers()),
-               calibration_runs, duration, dt, seed, maneuvers)
+    from ..campaigns.compare import build_detectors
+
+    detectors = build_detectors(loop)
+    scheme = detectors.pop("smo")
+    _calibrate(own, scheme, lambda s, extra: loop.simulator(observers=s.observers() + extra),
+               calibration_runs, duration, dt, seed, maneuvers, baselines=detectors)
     tick(f"own model: SMO detector and bank designed, thresholds calibrated on "
          f"{calibration_runs} fault-free runs per manoeuvre")
     _run_cases(own, duration, dt, tick)
@@ -178,8 +192,9 @@ def run_study(duration: float = 20.0, calibration_runs: int = 40, seed: int = 20
         f"time 4 s (the printed model's transients are slow to leave the residual).")
     tick("paper-linear: LQR recomputed, SMOs designed")
 
-    def make_linear(s):
-        return LinearLoop(system.A, system.B, system.C, system.D, lqr.K, observers=s.observers())
+    def make_linear(s, extra):
+        return LinearLoop(system.A, system.B, system.C, system.D, lqr.K,
+                          observers=s.observers() + extra)
 
     _calibrate(paper, scheme, make_linear, max(10, calibration_runs // 2), duration, dt, seed,
                ("none",))

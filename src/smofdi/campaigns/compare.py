@@ -1,0 +1,169 @@
+"""The SMO against baseline observers on the same flights: ``smofdi compare``.
+
+Every run flies once with all observers in the loop (the SMO detector and its isolation
+bank, a Luenberger observer, a steady-state Kalman filter and an unknown-input observer
+decoupled from the uncertainty), so each detector sees exactly the same faults, initial
+states, uncertainty and plant dispersion. Each detector's threshold is calibrated on the
+same fault-free runs to the campaign's false-alarm target.
+"""
+
+from __future__ import annotations
+
+import base64
+import io
+import json
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..detection.scheme import ResidualDetector, build_scheme
+from ..models.hsv import HSVModel
+from ..observers.baselines import kalman, luenberger, unknown_input_observer
+from ..pipeline import closed_loop
+from ..simulation import Scenario, Uncertainty
+from ..study import random_initial_state
+from .config import CampaignConfig
+from .runner import _scenario, _simulator, draw_run
+
+__all__ = ["build_detectors", "compare", "comparison_table"]
+
+
+def build_detectors(loop, sigma: float = 1e-3, baselines: dict | None = None) -> dict:
+    """``{name: detector}``: the SMO scheme and the three baselines (override any of the
+    baselines by passing ``baselines={"luenberger": observer, ...}``)."""
+    lin = loop.linear
+    scheme = build_scheme(lin, sigma=sigma)
+    observers = {"luenberger": luenberger(lin.A, lin.B, lin.C),
+                 "kalman": kalman(lin.A, lin.B, lin.C, lin.D),
+                 "uio": unknown_input_observer(lin.A, lin.B, lin.C, lin.D)}
+    observers.update(baselines or {})
+    detectors = {"smo": scheme}
+    for name, observer in observers.items():
+        detectors[name] = ResidualDetector(replace(observer, name=name,
+                                                   form=replace(observer.form, name=name)))
+    return detectors
+
+
+def _all_observers(detectors) -> list:
+    out = []
+    for detector in detectors.values():
+        out += detector.observers()
+    return out
+
+
+def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int | None = None,
+            workers: int | None = None, baselines: dict | None = None) -> pd.DataFrame:
+    """Run the campaign's first ``runs`` draws through every detector; one row per
+    (run, detector). Writes ``comparison.csv``, ``comparison.json`` and ``report.html`` when
+    ``out`` is given."""
+    model = HSVModel.build(config.vehicle, config.aero)
+    loop = closed_loop(model)
+    detectors = build_detectors(loop, config.sigma, baselines)
+    nominal = loop.simulator(observers=_all_observers(detectors))
+    rng = np.random.default_rng([config.seed, 2**32])
+    eta = Uncertainty((float(np.mean(config.eta_amplitude)),), (1.0,), (0.0,))
+    calibration = nominal.run_batch([
+        Scenario(duration=config.duration, dt=config.dt, initial_state=random_initial_state(rng),
+                 uncertainty=eta, maneuver=config.maneuver)
+        for _ in range(config.calibration_runs)], workers=workers)
+    detectors = {name: d.calibrate(calibration, config.false_alarm_rate, config.margin)
+                 for name, d in detectors.items()}
+    total = min(config.runs, runs) if runs else config.runs
+
+    def one(run: int) -> list[dict]:
+        spec = draw_run(config, run)
+        scenario = _scenario(config, spec)
+        result = _simulator(config, spec, loop, nominal).run(scenario)
+        rows = []
+        for name, detector in detectors.items():
+            diagnosis = detector.diagnose(result)
+            m = diagnosis.metrics(scenario.faults)
+            rows.append({**spec, "observer": name, "status": result.status.value,
+                         "detected": diagnosis.detected, "delay": m.delay,
+                         "false_alarm": m.false_alarm, "missed": m.missed,
+                         "correct_isolation": m.correct_isolation,
+                         "estimate_error": m.estimate_error})
+        return rows
+
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+        frame = pd.DataFrame([row for rows in pool.map(one, range(total)) for row in rows])
+    if out is not None:
+        _write(frame, Path(out))
+    return frame
+
+
+def comparison_table(frame: pd.DataFrame) -> pd.DataFrame:
+    """Per observer: detection probability, false-alarm rate, delay, isolation, estimation,
+    and the false-alarm rate in the upper half of the uncertainty amplitude and of the mass
+    dispersion (robustness)."""
+    rows = []
+    high_eta = frame.eta_amplitude >= frame.eta_amplitude.median()
+    off_mass = (frame.mass_scale - 1.0).abs() >= (frame.mass_scale - 1.0).abs().median()
+    for name, group in frame.groupby("observer", sort=False):
+        faulty = group[group.kind != "none"]
+        hit = faulty.detected & ~faulty.false_alarm
+
+        def rate(series):
+            series = series.dropna()
+            return float(series.astype(float).mean()) if len(series) else np.nan
+
+        rows.append({
+            "observer": name, "runs": len(group),
+            "detection_probability": rate(hit),
+            "false_alarm_rate": rate(group.false_alarm),
+            "false_alarm_rate_high_eta": rate(group.false_alarm[high_eta.loc[group.index]]),
+            "false_alarm_rate_mass_dispersed": rate(group.false_alarm[off_mass.loc[group.index]]),
+            "delay_median": float(faulty.delay.median()) if faulty.delay.notna().any() else np.nan,
+            "isolation_accuracy": rate(faulty.correct_isolation),
+            "estimate_error_median": float(faulty.estimate_error.median())
+            if faulty.estimate_error.notna().any() else np.nan,
+        })
+    return pd.DataFrame(rows)
+
+
+def _write(frame: pd.DataFrame, folder: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..plots import style
+
+    folder.mkdir(parents=True, exist_ok=True)
+    frame.to_csv(folder / "runs.csv", index=False)
+    table = comparison_table(frame)
+    table.to_csv(folder / "comparison.csv", index=False)
+    (folder / "comparison.json").write_text(json.dumps(table.to_dict("records"), indent=2,
+                                                       default=float))
+    style()
+    images = []
+    faulty = frame[frame.kind != "none"]
+    for kind, group in faulty.groupby("kind"):
+        fig, axis = plt.subplots(figsize=(6, 3.8))
+        for name, sub in group.groupby("observer", sort=False):
+            curve = sub.groupby("size").apply(
+                lambda g: float((g.detected & ~g.false_alarm).mean()), include_groups=False)
+            axis.plot(curve.index, curve.values, marker="o", label=name)
+        axis.set_xlabel("remaining effectiveness lambda" if kind == "ploe" else "size [rad]")
+        axis.set_ylabel("detection probability")
+        axis.set_ylim(-0.05, 1.05)
+        axis.set_title(f"{kind} faults, all actuators")
+        axis.legend()
+        fig.tight_layout()
+        buffer = io.BytesIO()
+        fig.savefig(buffer, format="png")
+        fig.savefig(folder / f"detection_{kind}.png")
+        plt.close(fig)
+        images.append((kind, buffer.getvalue()))
+    body = "".join(f"<h3>{kind}</h3><img src='data:image/png;base64,"
+                   f"{base64.b64encode(data).decode()}'>" for kind, data in images)
+    html = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>observer comparison"
+            "</title><style>body{font-family:sans-serif;max-width:1000px;margin:2em auto}"
+            "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}"
+            "</style></head><body><h1>SMO against baseline observers</h1>"
+            f"{table.to_html(index=False, float_format='%.3g')}{body}</body></html>")
+    (folder / "report.html").write_text(html)
