@@ -115,8 +115,7 @@ def _one(config, threshold, spec) -> dict:
         result = _simulator(config, spec, loop, nominal).run(scenario)
         diagnosis = scheme.diagnose(result)
         metrics = diagnosis.metrics(scenario.faults)
-        residual, activity = scheme.evaluate(result)
-        normalised = residual / (1.0 + activity / threshold.reference) / threshold.level
+        normalised = diagnosis.residual / diagnosis.threshold  # in units of the threshold
         armed = result.t >= scheme.settings.arming_time
         onset = spec["onset"] if spec["kind"] != "none" else np.inf
         before = armed & (result.t < onset)

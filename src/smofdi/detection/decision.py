@@ -62,23 +62,20 @@ def decide(t: np.ndarray, evaluated: np.ndarray, threshold: np.ndarray, *, resid
     With ``latch`` only the first alarm is returned; otherwise one alarm per crossing.
     """
     above = (evaluated > threshold) & (t >= arming_time)
+    if not np.any(above):
+        return []
+    # runs of consecutive samples above the threshold: [starts[i], ends[i])
+    edges = np.diff(np.concatenate(([0], above.astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
     alarms = []
-    k, n = 0, t.size
-    while k < n:
-        if not above[k]:
-            k += 1
-            continue
-        start = k
-        while k < n and above[k] and t[k] - t[start] < persistence - 1e-12:
-            k += 1
-        if k < n and above[k]:
-            alarms.append(Alarm(float(t[k]), float(t[start]), residual, float(evaluated[k]),
+    for a, b in zip(starts, ends, strict=True):
+        # the first sample of the run at which it has lasted the persistence
+        k = a + int(np.searchsorted(t[a:b] - t[a], persistence - 1e-12, side="left"))
+        if k < b:
+            alarms.append(Alarm(float(t[k]), float(t[a]), residual, float(evaluated[k]),
                                 float(threshold[k])))
             if latch:
                 break
-            while k < n and above[k]:
-                k += 1
-        # else the crossing ended before the persistence: no alarm, keep scanning
     return alarms
 
 
