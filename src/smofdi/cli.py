@@ -236,9 +236,9 @@ def _paper(args: argparse.Namespace) -> int:
     return 0
 
 
-@command("campaign")
-def _campaign(args: argparse.Namespace) -> int:
-    from .campaigns import load_campaign, run_campaign, write_summary
+def _campaign_config(args: argparse.Namespace):
+    """The campaign of ``FILE`` or ``--example``, after checking the shared options."""
+    from .campaigns import load_campaign
 
     if bool(args.file) == bool(args.example):
         raise ValueError("give a campaign FILE or --example NAME (one of them)")
@@ -246,7 +246,14 @@ def _campaign(args: argparse.Namespace) -> int:
         raise ValueError("--runs must be at least 1")
     if args.workers is not None and args.workers < 1:
         raise ValueError("--workers must be at least 1")
-    config = load_campaign(args.file or args.example)
+    return load_campaign(args.file or args.example)
+
+
+@command("campaign")
+def _campaign(args: argparse.Namespace) -> int:
+    from .campaigns import run_campaign, write_summary
+
+    config = _campaign_config(args)
     try:
         frame = run_campaign(config, args.out, workers=args.workers, scheduler=args.scheduler,
                              resume=args.resume, runs=args.runs, progress=not args.quiet)
@@ -263,14 +270,9 @@ def _campaign(args: argparse.Namespace) -> int:
 
 @command("compare")
 def _compare(args: argparse.Namespace) -> int:
-    from .campaigns import load_campaign
     from .campaigns.compare import compare, comparison_table
 
-    if bool(args.file) == bool(args.example):
-        raise ValueError("give a campaign FILE or --example NAME (one of them)")
-    if args.runs is not None and args.runs < 1:
-        raise ValueError("--runs must be at least 1")
-    config = load_campaign(args.file or args.example)
+    config = _campaign_config(args)
     frame = compare(config, args.out, runs=args.runs, workers=args.workers)
     print(comparison_table(frame).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     return 0

@@ -24,7 +24,7 @@ from ..faults import ActuatorLimits, fault_arrays
 from ..models.hsv import N_INPUTS, N_STATES, HSVModel
 from ..models.linearize import PAPER_C, PAPER_D
 from ..models.trim import TrimPoint
-from ..observers.base import Observer, ObserverForm
+from ..observers.base import Observer, ObserverForm, pack_observers
 from .kernel import STATUS_DIVERGED, run_kernel
 from .results import ObserverResult, SimulationResult, Status
 from .scenario import Scenario
@@ -62,9 +62,10 @@ class BatchRunner:
     def failed(self, scenario: Scenario, exc: BaseException) -> SimulationResult:
         n = len(scenario.initial_state)
         p = self.C.shape[0]
+        m = self.K.shape[0]
         return SimulationResult(
             np.zeros(0), np.zeros((0, n)), np.zeros(n), np.zeros((0, p)),
-            np.zeros((0, N_INPUTS)), np.zeros((0, N_INPUTS)), np.zeros((0, 0), dtype=bool), {},
+            np.zeros((0, m)), np.zeros((0, m)), np.zeros((0, 0), dtype=bool), {},
             Status.FAILED, f"{type(exc).__name__}: {exc}", 0.0, scenario)
 
 
@@ -126,27 +127,11 @@ class Simulator(BatchRunner):
 
     def _pack(self):
         t = self.model.flight_table
-        forms = self._forms
-        p = self.C.shape[0]
-        no = len(forms)
-        nz = max([f.nz for f in forms], default=1)
-        F = np.zeros((no, nz, nz))
-        Bu = np.zeros((no, nz, N_INPUTS))
-        Ky, Gn = np.zeros((no, nz, p)), np.zeros((no, nz, p))
-        Hz, Hy = np.zeros((no, N_STATES, nz)), np.zeros((no, N_STATES, p))
-        Co, P2 = np.zeros((no, p, N_STATES)), np.zeros((no, p, p))
-        for o, f in enumerate(forms):
-            k = f.nz
-            F[o, :k, :k], Bu[o, :k], Ky[o, :k], Gn[o, :k] = f.F, f.Bu, f.Ky, f.Gn
-            Hz[o, :, :k], Hy[o], Co[o], P2[o] = f.Hz, f.Hy, f.C, f.P2
-        rho = np.array([f.rho for f in forms], dtype=float)
-        sigma = np.array([max(f.sigma, 1e-300) for f in forms], dtype=float)
-        onz = np.array([f.nz for f in forms], dtype=np.int64)
         return {
             "plant_static": (self.model.params, t.poly, t.group_channel, t.group_index,
                              np.asarray(self.trim.x, float), np.asarray(self.trim.u, float),
                              self.D),
-            "obs": (F, Bu, Ky, Gn, Hz, Hy, Co, P2, rho, sigma, onz),
+            "obs": pack_observers(self._forms, N_STATES, N_INPUTS, self.C.shape[0]),
         }
 
     def _arrays(self, scenario: Scenario):

@@ -19,6 +19,7 @@ import numpy as np
 
 from .._validation import as_matrix, as_vector
 from ..faults import fault_arrays
+from ..observers.base import pack_observers
 from .engine import BatchRunner
 from .kernel import STATUS_COMPLETED, STATUS_DIVERGED, _fault_effect, _reference, observers_rhs
 from .results import ObserverResult, SimulationResult, Status
@@ -120,24 +121,6 @@ def _sample(function: Callable | None, times: np.ndarray, size: int, name: str) 
     if not np.all(np.isfinite(values)):
         raise ValueError(f"{name}(t) returned a non-finite value")
     return values
-
-
-def _pack_observers(forms, n, m, p):
-    no = len(forms)
-    nz = max([f.nz for f in forms], default=1)
-    F = np.zeros((no, nz, nz))
-    Bu = np.zeros((no, nz, m))
-    Ky, Gn = np.zeros((no, nz, p)), np.zeros((no, nz, p))
-    Hz, Hy = np.zeros((no, n, nz)), np.zeros((no, n, p))
-    Co, P2 = np.zeros((no, p, n)), np.zeros((no, p, p))
-    for o, f in enumerate(forms):
-        k = f.nz
-        F[o, :k, :k], Bu[o, :k], Ky[o, :k], Gn[o, :k] = f.F, f.Bu, f.Ky, f.Gn
-        Hz[o, :, :k], Hy[o], Co[o], P2[o] = f.Hz, f.Hy, f.C, f.P2
-    rho = np.array([f.rho for f in forms], dtype=float)
-    sigma = np.array([max(f.sigma, 1e-300) for f in forms], dtype=float)
-    return (F, Bu, Ky, Gn, Hz, Hy, Co, P2, rho, sigma, np.array([f.nz for f in forms],
-                                                                  dtype=np.int64))
 
 
 def _stages(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -249,7 +232,7 @@ class LinearLoop(BatchRunner):
                np.empty((T, no, n)), np.empty((T, no, p)), np.empty((T, no, p)))
         status, recorded, t_end = _linear_kernel(
             t, np.concatenate([x0] + z0), noise, (self.A, self.B, self.C, self.D, self.K),
-            signals, _pack_observers(self._forms, n, m, p), np.full(n, float(self.bound)), *out)
+            signals, pack_observers(self._forms, n, m, p), np.full(n, float(self.bound)), *out)
         r = slice(0, recorded)
         x, uc, uu, y, xhat, nu, ey = (o[r] for o in out)
         observers = {}
@@ -340,7 +323,7 @@ def simulate_linear(A, B, C, design, *, t_final: float, x0, u: Callable | None =
            np.empty((T, 1, n)), np.empty((T, 1, p)), np.empty((T, 1, p)))
     _linear_kernel(t, np.concatenate([x0, xhat0]), np.zeros((steps, p)),
                    (A, B, C, np.ascontiguousarray(D), np.zeros((m, n))), signals,
-                   _pack_observers([form], n, m, p), np.full(n, np.inf), *out)
+                   pack_observers([form], n, m, p), np.full(n, np.inf), *out)
     x, _, _, y, xhat, nu, ey = out
     nu = nu[:, 0]
     return LinearSimulation(t=t, x=x, xhat=xhat[:, 0], y=y, e_y=ey[:, 0], nu=nu,
