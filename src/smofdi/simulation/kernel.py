@@ -175,8 +175,9 @@ def _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds, rec):  # pragma: n
             acc += C[r, j] * xt[j]
         y[r] = acc
         rec_y[r] = acc
-    observers_rhs(s, n + (m if has_actuator else 0), uc, y, obs, xh, ey, w, nu, ds, rec_xhat,
-                  rec_nu, rec_ey)
+    if obs[10].shape[0] > 0:  # skip the call (and its argument traffic) without observers
+        observers_rhs(s, n + (m if has_actuator else 0), uc, y, obs, xh, ey, w, nu, ds,
+                      rec_xhat, rec_nu, rec_ey)
 
 
 @numba.njit(cache=True, nogil=True)
