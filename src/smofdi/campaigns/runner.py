@@ -302,11 +302,19 @@ def run_campaign(config: CampaignConfig, out: str | Path, *, workers: int | None
                     store.write(k, rows)
                     bar.update(len(rows))
         else:
+            # one pool for the whole campaign: workers run ahead into the next chunks while a
+            # finished chunk is written, so no thread idles at chunk boundaries
             threads = workers or os.cpu_count() or 1
-            for k, r in todo:
-                rows = execute_chunk(config, threshold, r, workers=threads)
-                store.write(k, rows)
-                bar.update(len(rows))
+            pool = ThreadPoolExecutor(max_workers=threads)
+            try:
+                pending = [(k, [pool.submit(_one, config, threshold, draw_run(config, run))
+                                for run in r]) for k, r in todo]
+                for k, futures in pending:
+                    rows = [f.result() for f in futures]
+                    store.write(k, rows)
+                    bar.update(len(rows))
+            finally:
+                pool.shutdown(wait=True, cancel_futures=True)
     finally:
         bar.close()
     return store.read()
