@@ -172,26 +172,17 @@ def build_parser() -> argparse.ArgumentParser:
         "campaign", help="Monte Carlo fault campaign (local threads or a Dask cluster)",
         description="Run a campaign file; results go to OUT/chunks/*.parquet as they finish, "
                     "then OUT/summary.json and OUT/report.html.")
-    campaign_parser.add_argument("file", nargs="?", help="campaign TOML file")
-    campaign_parser.add_argument("--example", help="a shipped campaign instead of FILE: paper, "
-                                                   "benchmark")
-    campaign_parser.add_argument("--out", required=True, help="output folder")
-    where = campaign_parser.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, help="local worker threads (default: all cores)")
-    where.add_argument("--scheduler", help="address of a dask.distributed scheduler")
+    _add_campaign_source(campaign_parser)
+    campaign_parser.add_argument("--scheduler", help="address of a dask.distributed scheduler "
+                                                     "(instead of local --workers)")
     campaign_parser.add_argument("--resume", action="store_true",
                                  help="continue an interrupted campaign in OUT")
-    campaign_parser.add_argument("--runs", type=int, help="cap the number of runs")
     campaign_parser.add_argument("--quiet", action="store_true", help="no progress bar")
     compare_parser = sub.add_parser(
         "compare", help="the SMO against Luenberger, Kalman and unknown-input observers",
         description="Fly a campaign's draws with every observer in the loop and compare "
                     "detection probability, false alarms, delay, isolation and estimation.")
-    compare_parser.add_argument("file", nargs="?", help="campaign TOML file")
-    compare_parser.add_argument("--example", help="a shipped campaign instead of FILE")
-    compare_parser.add_argument("--out", required=True, help="output folder")
-    compare_parser.add_argument("--runs", type=int, help="cap the number of runs")
-    compare_parser.add_argument("--workers", type=int, help="worker threads (default all cores)")
+    _add_campaign_source(compare_parser)
     design_parser = sub.add_parser(
         "design", help="sliding mode observer design (Section 3)",
         description="Design the sliding mode observer: conditions, T1, LMIs (13)-(14), gains.")
@@ -236,6 +227,15 @@ def _paper(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_campaign_source(parser: argparse.ArgumentParser) -> None:
+    """FILE | --example NAME, --out, --runs, --workers: shared by campaign and compare."""
+    parser.add_argument("file", nargs="?", help="campaign TOML file")
+    parser.add_argument("--example", help="a shipped campaign instead of FILE: paper, benchmark")
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--runs", type=int, help="cap the number of runs")
+    parser.add_argument("--workers", type=int, help="local worker threads (default: all cores)")
+
+
 def _campaign_config(args: argparse.Namespace):
     """The campaign of ``FILE`` or ``--example``, after checking the shared options."""
     from .campaigns import load_campaign
@@ -254,6 +254,8 @@ def _campaign(args: argparse.Namespace) -> int:
     from .campaigns import run_campaign, write_summary
 
     config = _campaign_config(args)
+    if args.scheduler and args.workers:
+        raise ValueError("give --workers (local) or --scheduler (Dask), not both")
     try:
         frame = run_campaign(config, args.out, workers=args.workers, scheduler=args.scheduler,
                              resume=args.resume, runs=args.runs, progress=not args.quiet)

@@ -26,7 +26,7 @@ from ..models.linearize import PAPER_C, PAPER_D
 from ..models.trim import TrimPoint
 from ..observers.base import Observer, ObserverForm, pack_observers
 from .kernel import STATUS_DIVERGED, run_kernel
-from .results import ObserverResult, SimulationResult, Status
+from .results import SimulationResult, Status, assemble_result
 from .scenario import Scenario
 
 __all__ = ["Simulator", "DEFAULT_BOUND"]
@@ -205,21 +205,9 @@ class Simulator(BatchRunner):
                             out_xhat[r], out_nu[r], out_ey[r], status, t_end)
 
     def _result(self, scenario, t, x, y, uc, u, xhat, nu, ey, status, t_end):
-        observers = {}
-        for o, form in enumerate(self._forms):
-            estimate = nu[:, o] @ form.W.T if form.W is not None else None
-            observers[form.name] = ObserverResult(form.name, xhat[:, o], ey[:, o], nu[:, o],
-                                                  estimate)
-        active = np.column_stack([(t >= f.start) & (t < f.end) for f in scenario.faults]) \
-            if scenario.faults else np.zeros((t.size, 0), dtype=bool)
-        if status == STATUS_DIVERGED:
-            state, message = Status.DIVERGED, (
-                f"state left the bound (non-finite or a deviation beyond {self.bound.tolist()}) "
-                f"at t = {t_end:.4g} s")
-        else:
-            state, message = Status.COMPLETED, ""
-        return SimulationResult(t, x, np.asarray(self.trim.x, float), y, uc, u, active,
-                                observers, state, message, float(t_end), scenario)
+        return assemble_result(scenario, self._forms, t, x, self.trim.x, y, uc, u, xhat, nu, ey,
+                               status == STATUS_DIVERGED, t_end,
+                               f"non-finite or a deviation beyond {self.bound.tolist()}")
 
     # ------------------------------------------------------------------ reference mode
     def run_reference(self, scenario: Scenario, method: str = "Radau", rtol: float = 1e-10,

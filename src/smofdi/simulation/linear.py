@@ -22,7 +22,7 @@ from ..faults import fault_arrays
 from ..observers.base import pack_observers
 from .engine import BatchRunner
 from .kernel import STATUS_COMPLETED, STATUS_DIVERGED, _fault_effect, _reference, observers_rhs
-from .results import ObserverResult, SimulationResult, Status
+from .results import SimulationResult, assemble_result
 from .scenario import Scenario
 
 __all__ = ["LinearLoop", "LinearSimulation", "simulate_linear"]
@@ -235,20 +235,8 @@ class LinearLoop(BatchRunner):
             signals, pack_observers(self._forms, n, m, p), np.full(n, float(self.bound)), *out)
         r = slice(0, recorded)
         x, uc, uu, y, xhat, nu, ey = (o[r] for o in out)
-        observers = {}
-        for o, form in enumerate(self._forms):
-            estimate = nu[:, o] @ form.W.T if form.W is not None else None
-            observers[form.name] = ObserverResult(form.name, xhat[:, o], ey[:, o], nu[:, o],
-                                                  estimate)
-        tt = t[r]
-        active = np.column_stack([(tt >= f.start) & (tt < f.end) for f in scenario.faults]) \
-            if scenario.faults else np.zeros((tt.size, 0), dtype=bool)
-        if status == STATUS_DIVERGED:
-            state, message = Status.DIVERGED, f"|x| exceeded {self.bound:g} at t = {t_end:.4g} s"
-        else:
-            state, message = Status.COMPLETED, ""
-        return SimulationResult(tt, x, np.zeros(n), y, uc, uu, active, observers, state, message,
-                                float(t_end), scenario)
+        return assemble_result(scenario, self._forms, t[r], x, np.zeros(n), y, uc, uu, xhat, nu,
+                               ey, status == STATUS_DIVERGED, t_end, f"|x| > {self.bound:g}")
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..models.hsv import INPUT_NAMES, STATE_NAMES
 
-__all__ = ["Status", "ObserverResult", "SimulationResult"]
+__all__ = ["Status", "ObserverResult", "SimulationResult", "assemble_result"]
 
 
 class Status(StrEnum):
@@ -133,3 +133,23 @@ class SimulationResult:
         if signals == "inputs":
             return plot_inputs(self, ax=ax)
         raise ValueError(f"signals must be 'states' or 'inputs', got {signals!r}")
+
+
+def assemble_result(scenario, forms, t, x, x_trim, y, u_c, u, xhat, nu, e_y, diverged: bool,
+                    t_end: float, bound_text: str) -> SimulationResult:
+    """A :class:`SimulationResult` from the kernels' stacked outputs (``xhat, nu, e_y`` are
+    ``(T, observers, .)``); ``bound_text`` describes the divergence bound for the message."""
+    observers = {}
+    for o, form in enumerate(forms):
+        estimate = nu[:, o] @ form.W.T if form.W is not None else None
+        observers[form.name] = ObserverResult(form.name, xhat[:, o], e_y[:, o], nu[:, o],
+                                              estimate)
+    active = np.column_stack([(t >= f.start) & (t < f.end) for f in scenario.faults]) \
+        if scenario.faults else np.zeros((t.size, 0), dtype=bool)
+    if diverged:
+        status = Status.DIVERGED
+        message = f"state left the bound ({bound_text}) at t = {t_end:.4g} s"
+    else:
+        status, message = Status.COMPLETED, ""
+    return SimulationResult(t, x, np.asarray(x_trim, float), y, u_c, u, active, observers,
+                            status, message, float(t_end), scenario)
