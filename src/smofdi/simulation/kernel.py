@@ -12,7 +12,7 @@ import numpy as np
 
 from ..models.hsv import hsv_rhs
 
-__all__ = ["run_kernel", "observers_rhs", "STATUS_COMPLETED", "STATUS_DIVERGED"]
+__all__ = ["run_kernel", "observers_rhs", "measure", "STATUS_COMPLETED", "STATUS_DIVERGED"]
 
 STATUS_COMPLETED = 0
 STATUS_DIVERGED = 1
@@ -65,6 +65,17 @@ def _reference(t, rk, rs, ra, rt, rp, xref):  # pragma: no cover
                 xref[rs[k]] -= ra[k]
         else:
             xref[rs[k]] += ra[k] * np.sin(2.0 * np.pi * rp[k] * dt)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def measure(C, x, noise_k, y, rec_y):  # pragma: no cover
+    """``y = C x + noise`` into ``y`` and the record buffer."""
+    for r in range(C.shape[0]):
+        acc = noise_k[r]
+        for j in range(x.shape[0]):
+            acc += C[r, j] * x[j]
+        y[r] = acc
+        rec_y[r] = acc
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -129,7 +140,6 @@ def _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds, rec):  # pragma: n
     (rec_uc, rec_u, rec_y, rec_xhat, rec_nu, rec_ey) = rec
     n = x_trim.shape[0]
     m = u_trim.shape[0]
-    p = C.shape[0]
     has_actuator = tau > 0.0
     for j in range(n):
         xt[j] = s[j] - x_trim[j]
@@ -169,15 +179,9 @@ def _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds, rec):  # pragma: n
         for k in range(eta.shape[0]):
             acc += D[j, k] * eta[k]
         ds[j] = acc
-    for r in range(p):
-        acc = noise_k[r]
-        for j in range(n):
-            acc += C[r, j] * xt[j]
-        y[r] = acc
-        rec_y[r] = acc
-    if obs[10].shape[0] > 0:  # skip the call (and its argument traffic) without observers
-        observers_rhs(s, n + (m if has_actuator else 0), uc, y, obs, xh, ey, w, nu, ds,
-                      rec_xhat, rec_nu, rec_ey)
+    measure(C, xt, noise_k, y, rec_y)
+    observers_rhs(s, n + (m if has_actuator else 0), uc, y, obs, xh, ey, w, nu, ds, rec_xhat,
+                  rec_nu, rec_ey)
 
 
 @numba.njit(cache=True, nogil=True)

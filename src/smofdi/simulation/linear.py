@@ -21,7 +21,7 @@ from .._validation import as_matrix, as_vector
 from ..faults import fault_arrays
 from ..observers.base import pack_observers
 from .engine import BatchRunner
-from .kernel import STATUS_COMPLETED, STATUS_DIVERGED, _fault_effect, _reference, observers_rhs
+from .kernel import STATUS_COMPLETED, STATUS_DIVERGED, _fault_effect, _reference, measure, observers_rhs
 from .results import SimulationResult, assemble_result
 from .scenario import Scenario
 
@@ -34,7 +34,7 @@ def _linear_rhs(a, s, noise_k, plant, signals, obs, ws, ds, rec):  # pragma: no 
     (U, LAM, F, GX, H, XREF) = signals
     (xt, uc, y, xh, ey, w, nu) = ws
     (rec_uc, rec_u, rec_y, rec_xhat, rec_nu, rec_ey) = rec
-    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    n, m = A.shape[0], B.shape[1]
     for j in range(n):
         xt[j] = s[j] - XREF[a, j]
     for i in range(m):  # u_c = u(t) - K (x - x_ref)
@@ -54,12 +54,7 @@ def _linear_rhs(a, s, noise_k, plant, signals, obs, ws, ds, rec):  # pragma: no 
         for k in range(H.shape[1]):
             acc += D[j, k] * H[a, k]
         ds[j] = acc
-    for r in range(p):
-        acc = noise_k[r]
-        for j in range(n):
-            acc += C[r, j] * s[j]
-        y[r] = acc
-        rec_y[r] = acc
+    measure(C, s[:n], noise_k, y, rec_y)
     observers_rhs(s, n, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu, rec_ey)
 
 
