@@ -1,10 +1,11 @@
 """Benchmark: one 20 s closed-loop run (nonlinear HSV + LQR + stuck fault on input 3).
 
-The engine (compiled fixed-step RK4) against python-control ``input_output_response`` on an
-equivalent ``nlsys`` and plain ``scipy.integrate.solve_ivp``, each checked against a Radau
-reference at rtol = 1e-10. Every tool is run at the loosest setting that meets the accuracy
-target (max state error <= 1e-6 of each state's range), so the times compare equal accuracy.
-Prints one JSON object.
+The engine (compiled fixed-step DOP853, and RK4 for comparison) against python-control
+``input_output_response`` on an equivalent ``nlsys`` and plain ``scipy.integrate.solve_ivp``,
+each checked against a Radau reference at rtol = 1e-10. Every tool delivers the same 1001
+samples (every 0.02 s: the engine's DOP853 by its dense output, RK4 by stepping at 0.02 s) and
+runs at the loosest setting that meets the accuracy target (max state error <= 1e-6 of each
+state's range), so the times compare equal output at equal accuracy. Prints one JSON object.
 
     python benchmarks/simulation.py [--repeats 5] [--batch 64]
 """
@@ -84,16 +85,26 @@ def main() -> None:
     def error(x):
         return float(np.max(np.abs(x - reference.x) / span))
 
-    # --- engine: the largest step meeting the target
-    engine = None
-    for dt in (0.025, 0.02, 0.01, 0.005):
-        scenario = Scenario(duration=20.0, dt=dt, faults=(FAULT,), initial_state=X0)
-        seconds, result = median_time(lambda s=scenario: sim.run(s), args.repeats)
-        ref_dt = sim.run_reference(scenario, rtol=1e-10, atol=1e-13)
-        e = float(np.max(np.abs(result.x - ref_dt.x) / np.ptp(ref_dt.x, axis=0)))
-        if e <= TARGET:
-            engine = {"dt": dt, "seconds": seconds, "error": e}
-            break
+    # --- engine: the largest step meeting the target, DOP853 (dense output) and RK4
+    def engine_at(dt, method):
+        if method == "dop853":
+            sampling = {"output_dt": 0.02}
+        else:  # RK4 records its steps: every k-th of a step dividing 0.02 s
+            sampling = {"record_every": round(0.02 / dt)}
+        scenario = Scenario(duration=20.0, dt=dt, faults=(FAULT,), initial_state=X0,
+                            method=method, **sampling)
+        seconds, result = median_time(lambda: sim.run(scenario), args.repeats)
+        return {"dt": dt, "seconds": seconds, "error": error(result.x), "samples": result.t.size}
+
+    def largest_step(method, steps):
+        for dt in steps:
+            measured = engine_at(dt, method)
+            if measured["error"] <= TARGET:
+                return measured
+        raise RuntimeError(f"{method}: no step meets the accuracy target")
+
+    engine = largest_step("dop853", (0.25, 0.2, 0.18, 1 / 6, 0.125, 0.1))
+    engine_rk4 = largest_step("rk4", (0.02, 0.01, 0.005))
 
     # --- python-control input_output_response on an nlsys (no inputs: the loop is closed)
     system = control.nlsys(lambda t, x, u, params: closed_loop_rhs(t, x), None, states=6,
@@ -132,8 +143,8 @@ def main() -> None:
     # --- batch throughput, 1 and 2 worker threads
     rng = np.random.default_rng(0)
     batch = [Scenario(duration=20.0, dt=engine["dt"], faults=(FAULT,),
-                      initial_state=tuple(rng.normal(0.0, 0.01, 6)), record_every=10)
-             for _ in range(args.batch)]
+                      initial_state=tuple(rng.normal(0.0, 0.01, 6)), method="dop853",
+                      output_dt=0.02) for _ in range(args.batch)]
     throughput = {}
     for workers in (1, 2):
         seconds, _ = median_time(lambda w=workers: sim.run_batch(batch, workers=w), 3)
@@ -144,8 +155,14 @@ def main() -> None:
                     "input 3 over 5-10 s, eta = 0.01 sin t",
         "accuracy_target": TARGET,
         "engine_s": engine["seconds"],
+        "engine_method": "dop853",
         "engine_dt": engine["dt"],
+        "engine_samples": engine["samples"],
         "engine_max_error": engine["error"],
+        "engine_rk4_s": engine_rk4["seconds"],
+        "engine_rk4_dt": engine_rk4["dt"],
+        "engine_rk4_max_error": engine_rk4["error"],
+        "ratio_rk4_vs_python_control": python_control["seconds"] / engine_rk4["seconds"],
         "compile_s": compile_s,
         "python_control_s": python_control["seconds"],
         "python_control_rtol": python_control["rtol"],

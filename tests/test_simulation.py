@@ -171,6 +171,54 @@ def test_engine_with_noise_and_actuator_dynamics_agrees_with_the_reference(loop)
     assert np.max(rate) <= math.radians(20) * (1 + 1e-9)
 
 
+FAULTY = dict(duration=20.0, faults=(Stuck(3, 5.0, 10.0, value=0.006),), initial_state=PERTURBED)
+
+
+def test_dop853_dense_output_agrees_with_the_reference_at_eighth_order(simulator):
+    errors = {}
+    for h in (0.25, 0.125):
+        scenario = Scenario(dt=h, method="dop853", output_dt=0.02, **FAULTY)
+        fast = simulator.run(scenario)
+        reference = simulator.run_reference(scenario, rtol=1e-10, atol=1e-13)
+        np.testing.assert_allclose(fast.t, np.linspace(0.0, 20.0, 1001), rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(fast.t, reference.t)
+        errors[h] = np.max(np.abs(fast.x - reference.x) / np.ptp(reference.x, axis=0))
+        # the signals are those of the interpolated state: u_c = -K (x - x_trim)
+        np.testing.assert_allclose(fast.u_c, -(fast.x - simulator.trim.x) @ simulator.K.T,
+                                   atol=1e-15)
+    # a 7th-order interpolant of an 8th-order step: halving h divides the error by >= 2^6
+    assert errors[0.125] < 1e-7
+    assert errors[0.25] / errors[0.125] > 2.0**6
+
+
+def test_dop853_with_an_observer_and_noise_agrees_with_the_reference(loop):
+    from smofdi.observers.baselines import luenberger
+
+    observer = luenberger(loop.linear.A, loop.linear.B, loop.linear.C)
+    simulator = loop.simulator(observers=(observer,))
+    scenario = Scenario(duration=6.0, dt=0.01, faults=(PLOE(2, 1.0, 4.0, effectiveness=0.3),),
+                        initial_state=PERTURBED, noise_std=(1e-4,) * 4, seed=7,
+                        method="dop853", output_dt=0.005)
+    fast = simulator.run(scenario)
+    reference = simulator.run_reference(scenario, rtol=1e-10, atol=1e-13)
+    np.testing.assert_array_equal(fast.t, reference.t)
+    span = np.ptp(reference.x, axis=0)
+    assert np.max(np.abs(fast.x - reference.x) / span) < 1e-7
+    xhat, xhat_ref = fast.observers["luenberger"].xhat, reference.observers["luenberger"].xhat
+    assert np.max(np.abs(xhat - xhat_ref) / span) < 1e-7
+    np.testing.assert_allclose(fast.y, reference.y, rtol=0, atol=1e-9)
+
+
+def test_dop853_run_that_blows_up_returns_diverged(loop):
+    open_loop = loop.simulator(K=np.zeros((4, 6)))
+    result = open_loop.run(Scenario(duration=60.0, dt=0.05, initial_state=PERTURBED,
+                                    method="dop853", output_dt=0.01))
+    assert result.status is Status.DIVERGED
+    assert 0.0 < result.t_end < 60.0
+    assert np.all(np.isfinite(result.x))
+    assert result.t[-1] < result.t_end
+
+
 def test_position_limit_is_respected(simulator):
     scenario = Scenario(duration=3.0, dt=0.01, faults=(HardOver(1, 1.0, 2.0, direction=1),))
     result = simulator.run(scenario)
@@ -250,6 +298,12 @@ def test_scenario_rejects_bad_input():
         Scenario(initial_state=(0.0, math.nan, 0, 0, 0, 0))
     with pytest.raises(ValueError, match="unknown manoeuvre"):
         Scenario(maneuver="loop")
+    with pytest.raises(ValueError, match="unknown method 'rk45'"):
+        Scenario(method="rk45")
+    with pytest.raises(ValueError, match="output_dt needs method='dop853'"):
+        Scenario(output_dt=0.01)
+    with pytest.raises(ValueError, match="output_dt must be positive"):
+        Scenario(method="dop853", output_dt=-0.01)
 
 
 def test_simulator_rejects_a_wrong_gain_shape(loop):

@@ -2,7 +2,7 @@
 
 ``Simulator`` couples the nonlinear plant, the LQR law ``u_c = -K (x - x_trim)``, the faults
 of eq. (5), the uncertainty ``D eta`` and any number of observers. ``run`` integrates with
-fixed-step RK4 (steps land on every fault and manoeuvre time); ``run_batch`` runs many
+fixed-step RK4 or DOP853 (steps land on every fault and manoeuvre time); ``run_batch`` runs many
 scenarios on several cores (the kernel releases the GIL); ``run_reference`` integrates the
 same closed loop with scipy's ``solve_ivp`` at tight tolerance, assembled in plain Python from
 the public model and fault objects, for checking.
@@ -25,7 +25,14 @@ from ..models.hsv import N_INPUTS, N_STATES, HSVModel
 from ..models.linearize import PAPER_C, PAPER_D
 from ..models.trim import TrimPoint
 from ..observers.base import Observer, ObserverForm, pack_observers
-from .kernel import STATUS_DIVERGED, run_kernel
+from .kernel import (
+    DOP853_ROWS,
+    RK4_ROWS,
+    STATUS_DIVERGED,
+    buffers,
+    run_kernel,
+    run_kernel_dop853,
+)
 from .results import SimulationResult, Status, assemble_result
 from .scenario import Scenario
 
@@ -182,11 +189,16 @@ class Simulator(BatchRunner):
 
     # ------------------------------------------------------------------ running
     def run(self, scenario: Scenario) -> SimulationResult:
-        """Integrate one scenario with fixed-step RK4 in the compiled kernel."""
+        """Integrate one scenario in the compiled kernel (``scenario.method``: RK4 or
+        DOP853)."""
         t_grid = scenario.time_grid(self.max_step)
         steps = t_grid.size - 1
-        every = int(scenario.record_every)
-        count = steps // every + 2
+        if scenario.method == "rk4":
+            every = int(scenario.record_every)
+            count = steps // every + 2
+        else:
+            t_out = scenario.output_times(t_grid)
+            count = t_out.size
         no = len(self._forms)
         p = self.C.shape[0]
         out_t = np.empty(count)
@@ -195,11 +207,20 @@ class Simulator(BatchRunner):
         out_y = np.empty((count, p))
         out_xhat = np.empty((count, no, N_STATES))
         out_nu, out_ey = np.empty((count, no, p)), np.empty((count, no, p))
+        outputs = (out_t, out_x, out_uc, out_u, out_y, out_xhat, out_nu, out_ey)
         plant, faults, ctrl = self._arrays(scenario)
-        status, recorded, t_end = run_kernel(
-            t_grid, self.initial_state(scenario), self._noise(scenario, steps), plant, faults,
-            ctrl, self._packed["obs"], self.bound, every, out_t, out_x, out_uc, out_u, out_y,
-            out_xhat, out_nu, out_ey)
+        obs = self._packed["obs"] if no else None  # None compiles an observer-free loop
+        s0, noise = self.initial_state(scenario), self._noise(scenario, steps)
+        rows = RK4_ROWS if scenario.method == "rk4" else DOP853_ROWS
+        bufs = buffers(N_STATES, N_INPUTS, p, self.D.shape[1], no, s0.size, rows)
+        if scenario.method == "rk4":
+            status, recorded, t_end = run_kernel(
+                t_grid, s0, noise, plant, faults, ctrl, obs, self.bound, every, bufs, *outputs)
+        else:
+            restart = scenario.restarts(t_grid)
+            status, recorded, t_end = run_kernel_dop853(
+                t_grid, restart, s0, noise, plant, faults, ctrl, obs, self.bound, t_out, bufs,
+                *outputs)
         r = slice(0, recorded)
         return self._result(scenario, out_t[r], out_x[r], out_y[r], out_uc[r], out_u[r],
                             out_xhat[r], out_nu[r], out_ey[r], status, t_end)
@@ -223,9 +244,7 @@ class Simulator(BatchRunner):
         x_trim, u_trim = np.asarray(self.trim.x, float), np.asarray(self.trim.u, float)
         grid = scenario.time_grid(self.max_step)
         noise = self._noise(scenario, grid.size - 1)
-        times = grid[::scenario.record_every] if times is None else np.asarray(times, float)
-        if times[-1] != grid[-1] and times is not None and times.size and times[-1] < grid[-1]:
-            times = np.append(times, grid[-1])
+        times = scenario.output_times(grid) if times is None else np.asarray(times, float)
         lim = self.limits
         unc = scenario.uncertainty
         comps = scenario.maneuver.components
@@ -318,7 +337,10 @@ class Simulator(BatchRunner):
 
 
 def _midpoint(grid: np.ndarray, t: float) -> float:
-    k = min(max(np.searchsorted(grid, t, side="right") - 1, 0), grid.size - 2)
+    """Midpoint of the step a sample at ``t`` belongs to: the one it starts, within the
+    kernels' tolerance of 1e-9 steps (``t`` may be off a step time by rounding)."""
+    tolerance = 1e-9 * np.min(np.diff(grid))
+    k = min(max(np.searchsorted(grid, t + tolerance, side="right") - 1, 0), grid.size - 2)
     return 0.5 * (grid[k] + grid[k + 1])
 
 

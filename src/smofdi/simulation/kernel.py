@@ -9,13 +9,18 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from scipy.integrate._ivp import dop853_coefficients
 
 from ..models.hsv import hsv_rhs
 
-__all__ = ["run_kernel", "observers_rhs", "measure", "STATUS_COMPLETED", "STATUS_DIVERGED"]
+__all__ = ["run_kernel", "run_kernel_dop853", "buffers", "RK4_ROWS", "DOP853_ROWS",
+           "observers_rhs", "measure", "STATUS_COMPLETED", "STATUS_DIVERGED"]
 
 STATUS_COMPLETED = 0
 STATUS_DIVERGED = 1
+
+# what one evaluation of the closed loop computes (see _rhs)
+DERIVATIVE, BOTH, SIGNALS = range(3)
 
 # fault kinds, as in smofdi.faults
 _STUCK, _PLOE, _BIAS, _DRIFT, _HARDOVER, _OSC = range(6)
@@ -79,10 +84,11 @@ def measure(C, x, noise_k, y, rec_y):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def observers_rhs(s, offset, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu,
-                  rec_ey):  # pragma: no cover
+def observers_rhs(s, offset, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu, rec_ey,
+                  derivative):  # pragma: no cover
     """Derivatives of every observer's state (eqs. (10)-(11) in observer form) from
-    ``s[offset:]``, given the command ``uc`` and measurement ``y``; records xhat, nu, e_y."""
+    ``s[offset:]``, given the command ``uc`` and measurement ``y``; records xhat, nu, e_y.
+    With ``derivative`` false only the records are computed."""
     (oF, oBu, oKy, oGn, oHz, oHy, oC, oP2, orho, osig, onz) = obs
     n = xh.shape[0]
     m = uc.shape[0]
@@ -97,7 +103,8 @@ def observers_rhs(s, offset, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu,
             for r in range(p):
                 acc += oHy[o, j, r] * y[r]
             xh[j] = acc
-        rec_xhat[o, :] = xh
+        for j in range(n):
+            rec_xhat[o, j] = xh[j]
         for r in range(p):  # e_y = y - C xhat
             acc = y[r]
             for j in range(n):
@@ -115,6 +122,9 @@ def observers_rhs(s, offset, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu,
         for r in range(p):  # eq. (11), boundary layer sigma
             nu[r] = orho[o] * w[r] / (norm + osig[o]) if orho[o] > 0.0 else 0.0
             rec_nu[o, r] = nu[r]
+        if not derivative:
+            offset += nz
+            continue
         for q in range(nz):  # eq. (10) in observer form
             acc = 0.0
             for qq in range(nz):
@@ -131,8 +141,13 @@ def observers_rhs(s, offset, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu,
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds, rec):  # pragma: no cover
-    """Closed-loop derivative ``ds``; fills ``rec`` = (u_c, u, y, xhat, nu, e_y) buffers."""
+def _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds, rec, mode):  # pragma: no cover
+    """Closed-loop derivative ``ds`` and the signals ``rec`` = (u_c, u, y, xhat, nu, e_y).
+
+    ``mode``: ``DERIVATIVE`` (a Runge-Kutta stage: the signals only as far as the derivative
+    needs them), ``BOTH``, or ``SIGNALS`` (a recorded sample: no derivative). ``obs`` is
+    ``None`` for a loop without observers, which compiles a specialisation without their code.
+    """
     (params, poly, gch, gidx, x_trim, u_trim, D, eta_amp, eta_freq, eta_phase) = plant
     (fk, fa, fs, fe, p1, p2, pos_limit, rate_limit, tau) = faults
     (K, C, rk, rs, ra, rt, rp) = ctrl
@@ -171,43 +186,102 @@ def _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds, rec):  # pragma: n
         u_abs[i] = value
         rec_u[i] = value - u_trim[i]
         rec_uc[i] = uc[i]
-    hsv_rhs(s[:n], u_abs, params, poly, gch, gidx, v, pw, cbuf, xdot)  # eq. (1)
-    for k in range(eta.shape[0]):  # uncertainty eta of eq. (4)
-        eta[k] = eta_amp[k] * np.sin(eta_freq[k] * t + eta_phase[k])
+    derivative = mode != SIGNALS
+    if derivative:
+        hsv_rhs(s[:n], u_abs, params, poly, gch, gidx, v, pw, cbuf, xdot)  # eq. (1)
+        for k in range(eta.shape[0]):  # uncertainty eta of eq. (4)
+            eta[k] = eta_amp[k] * np.sin(eta_freq[k] * t + eta_phase[k])
+        for j in range(n):
+            acc = xdot[j]
+            for k in range(eta.shape[0]):
+                acc += D[j, k] * eta[k]
+            ds[j] = acc
+    if obs is not None:
+        measure(C, xt, noise_k, y, rec_y)
+        observers_rhs(s, n + (m if has_actuator else 0), uc, y, obs, xh, ey, w, nu, ds,
+                      rec_xhat, rec_nu, rec_ey, derivative)
+    elif mode != DERIVATIVE:
+        measure(C, xt, noise_k, y, rec_y)
+
+
+def buffers(n: int, m: int, p: int, h: int, no: int, ns: int, rows: int) -> tuple:
+    """Every scratch array a run kernel needs: the workspaces of :func:`_rhs` for ``n``
+    states, ``m`` inputs, ``p`` outputs, ``h`` uncertainty channels and ``no`` observers, two
+    record buffers, and ``rows`` vectors of the integrated state's size ``ns``.
+
+    The kernels allocate nothing and are compiled without numba's reference-counted runtime
+    (``_nrt=False``): its atomic reference counts on every array view made the loop twice as
+    slow (numba issue #2350).
+    """
+    e = np.empty
+    ws = (e(10), e(10 * 8), e(6), e(n), e(n), e(n), e(m), e(m), e(m), e(m), e(p), e(h), e(p),
+          e(p), e(p), e(n))
+    rec = (e(m), e(m), e(p), e((no, n)), e((no, p)), e((no, p)))
+    scratch = (e(m), e(m), e(p), e((no, n)), e((no, p)), e((no, p)))
+    return ws, rec, scratch, e((rows, ns))
+
+
+#: rows of the ``work`` buffer each kernel uses
+RK4_ROWS = 6  # s, k1..k4, tmp
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _copy(source, target, i):  # pragma: no cover
+    """``target[i] = source`` for a vector ``source``."""
+    for j in range(source.shape[0]):
+        target[i, j] = source[j]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _copy2(source, target, i):  # pragma: no cover
+    """``target[i] = source`` for a matrix ``source``."""
+    for o in range(source.shape[0]):
+        for j in range(source.shape[1]):
+            target[i, o, j] = source[o, j]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _record(i, t, s, n, rec, out_t, out_x, out_uc, out_u, out_y, out_xhat, out_nu,
+            out_ey):  # pragma: no cover
+    out_t[i] = t  # element loops: a slice assignment would need numba's runtime
     for j in range(n):
-        acc = xdot[j]
-        for k in range(eta.shape[0]):
-            acc += D[j, k] * eta[k]
-        ds[j] = acc
-    measure(C, xt, noise_k, y, rec_y)
-    observers_rhs(s, n + (m if has_actuator else 0), uc, y, obs, xh, ey, w, nu, ds, rec_xhat,
-                  rec_nu, rec_ey)
+        out_x[i, j] = s[j]
+    _copy(rec[0], out_uc, i)
+    _copy(rec[1], out_u, i)
+    _copy(rec[2], out_y, i)
+    _copy2(rec[3], out_xhat, i)
+    _copy2(rec[4], out_nu, i)
+    _copy2(rec[5], out_ey, i)
 
 
-@numba.njit(cache=True, nogil=True)
-def run_kernel(t_grid, s0, noise, plant, faults, ctrl, obs, bound, record_every,
+@numba.njit(cache=True, nogil=True, inline="always")
+def _diverged(s, x_trim, bound):  # pragma: no cover
+    """Non-finite state, or a deviation from trim beyond ``bound``."""
+    for j in range(s.shape[0]):
+        if not np.isfinite(s[j]):
+            return True
+    for j in range(x_trim.shape[0]):
+        if abs(s[j] - x_trim[j]) > bound[j]:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True, _nrt=False)
+def run_kernel(t_grid, s0, noise, plant, faults, ctrl, obs, bound, record_every, bufs,
                out_t, out_x, out_uc, out_u, out_y, out_xhat, out_nu, out_ey):  # pragma: no cover
     """Integrate on ``t_grid`` with classical RK4; record every ``record_every`` steps.
 
-    Returns ``(status, recorded, t_end)``. A step whose state is non-finite or whose
-    deviation from trim exceeds ``bound`` ends the run with ``STATUS_DIVERGED``.
+    ``bufs`` comes from :func:`buffers` with ``RK4_ROWS`` rows. Returns ``(status, recorded,
+    t_end)``. A step whose state is non-finite or whose deviation from trim exceeds
+    ``bound`` ends the run with ``STATUS_DIVERGED``.
     """
     x_trim = plant[4]
     n = x_trim.shape[0]
-    m = plant[5].shape[0]
-    p = ctrl[1].shape[0]
-    no = obs[10].shape[0]
     ns = s0.shape[0]
-    h_eta = plant[7].shape[0]
-    ws = (np.empty(10), np.empty(10 * 8), np.empty(6), np.empty(n), np.empty(n), np.empty(n),
-          np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(p), np.empty(h_eta),
-          np.empty(p), np.empty(p), np.empty(p), np.empty(n))
-    rec = (np.empty(m), np.empty(m), np.empty(p), np.empty((no, n)), np.empty((no, p)),
-           np.empty((no, p)))
-    scratch = (np.empty(m), np.empty(m), np.empty(p), np.empty((no, n)), np.empty((no, p)),
-               np.empty((no, p)))
-    s = s0.copy()
-    k1, k2, k3, k4, tmp = (np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns), np.empty(ns))
+    ws, rec, scratch, work = bufs
+    s, k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4], work[5]
+    for j in range(ns):
+        s[j] = s0[j]
     steps = t_grid.shape[0] - 1
     recorded = 0
     status = STATUS_COMPLETED
@@ -222,38 +296,150 @@ def run_kernel(t_grid, s0, noise, plant, faults, ctrl, obs, bound, record_every,
             h = 0.0
             tm = t + 1e-12
             noise_k = noise[steps - 1] if steps > 0 else noise[0]
-        _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, k1, rec)
         if k % record_every == 0 or k == steps:
-            out_t[recorded] = t
-            out_x[recorded, :] = s[:n]
-            out_uc[recorded, :] = rec[0]
-            out_u[recorded, :] = rec[1]
-            out_y[recorded, :] = rec[2]
-            out_xhat[recorded, :, :] = rec[3]
-            out_nu[recorded, :, :] = rec[4]
-            out_ey[recorded, :, :] = rec[5]
+            _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, k1, rec, BOTH)
+            _record(recorded, t, s, n, rec, out_t, out_x, out_uc, out_u, out_y, out_xhat,
+                    out_nu, out_ey)
             recorded += 1
+        elif k < steps:
+            _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, k1, scratch, DERIVATIVE)
         if k == steps:
             break
         for j in range(ns):
             tmp[j] = s[j] + 0.5 * h * k1[j]
-        _rhs(t + 0.5 * h, tm, tmp, noise_k, plant, faults, ctrl, obs, ws, k2, scratch)
+        _rhs(t + 0.5 * h, tm, tmp, noise_k, plant, faults, ctrl, obs, ws, k2, scratch,
+             DERIVATIVE)
         for j in range(ns):
             tmp[j] = s[j] + 0.5 * h * k2[j]
-        _rhs(t + 0.5 * h, tm, tmp, noise_k, plant, faults, ctrl, obs, ws, k3, scratch)
+        _rhs(t + 0.5 * h, tm, tmp, noise_k, plant, faults, ctrl, obs, ws, k3, scratch,
+             DERIVATIVE)
         for j in range(ns):
             tmp[j] = s[j] + h * k3[j]
-        _rhs(t + h, tm, tmp, noise_k, plant, faults, ctrl, obs, ws, k4, scratch)
-        bad = False
+        _rhs(t + h, tm, tmp, noise_k, plant, faults, ctrl, obs, ws, k4, scratch, DERIVATIVE)
         for j in range(ns):
             s[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-            if not np.isfinite(s[j]):
-                bad = True
-        for j in range(n):
-            if abs(s[j] - x_trim[j]) > bound[j]:
-                bad = True
-        if bad:
+        if _diverged(s, x_trim, bound):
             status = STATUS_DIVERGED
             t_end = t_grid[k + 1]
             break
+    return status, recorded, t_end
+
+
+# Dormand & Prince's 8th-order pair DOP853 with its 7th-order dense output (Hairer, Norsett &
+# Wanner, Solving ODEs I, 1993, section II.10); the tableau as scipy ships it.
+_A = np.ascontiguousarray(dop853_coefficients.A, dtype=np.float64)  # (16, 16)
+_B = np.ascontiguousarray(dop853_coefficients.B, dtype=np.float64)  # (12,)
+_C = np.ascontiguousarray(dop853_coefficients.C, dtype=np.float64)  # (16,)
+_D = np.ascontiguousarray(dop853_coefficients.D, dtype=np.float64)  # (4, 16)
+_STAGES = dop853_coefficients.N_STAGES  # 12
+_EXTENDED = _A.shape[0]  # 16: stage 12 is f(t + h), stages 13-15 feed the dense output
+DOP853_ROWS = _EXTENDED + 7 + 4  # stages, dense-output coefficients, s, s_new, tmp, ds
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _stage(i, t, h, tm, s, K, noise_k, plant, faults, ctrl, obs, ws, tmp, scratch
+           ):  # pragma: no cover
+    for j in range(s.shape[0]):
+        acc = 0.0
+        for q in range(i):
+            acc += _A[i, q] * K[q, j]
+        tmp[j] = s[j] + h * acc
+    _rhs(t + _C[i] * h, tm, tmp, noise_k, plant, faults, ctrl, obs, ws, K[i], scratch,
+         DERIVATIVE)
+
+
+@numba.njit(cache=True, nogil=True, _nrt=False)
+def run_kernel_dop853(t_grid, restart, s0, noise, plant, faults, ctrl, obs, bound, t_out, bufs,
+                      out_t, out_x, out_uc, out_u, out_y, out_xhat, out_nu, out_ey
+                      ):  # pragma: no cover
+    """Integrate on ``t_grid`` with fixed-step DOP853 (order 8) and record at ``t_out``.
+
+    Each recorded sample is the 7th-order dense output of its step, with the signals computed
+    at that time; a sample on a step boundary belongs to the step it starts (the last one to
+    the last step). ``restart[k]`` marks a step that starts on a breakpoint, where the first
+    stage cannot reuse the previous step's last. ``bufs`` comes from :func:`buffers` with
+    ``DOP853_ROWS`` rows. Returns ``(status, recorded, t_end)``.
+    """
+    x_trim = plant[4]
+    n = x_trim.shape[0]
+    ns = s0.shape[0]
+    ws, rec, scratch, work = bufs
+    K = work[:_EXTENDED]
+    F = work[_EXTENDED:_EXTENDED + 7]
+    s, s_new, tmp, ds_scratch = (work[_EXTENDED + 7], work[_EXTENDED + 8],
+                                 work[_EXTENDED + 9], work[_EXTENDED + 10])
+    for j in range(ns):
+        s[j] = s0[j]
+    steps = t_grid.shape[0] - 1
+    recorded = 0
+    n_out = t_out.shape[0]
+    status = STATUS_COMPLETED
+    t_end = t_grid[steps]
+    reuse = False
+    for k in range(steps):
+        t = t_grid[k]
+        h = t_grid[k + 1] - t
+        tm = t + 0.5 * h
+        noise_k = noise[k]
+        last = k == steps - 1
+        if not reuse or restart[k]:
+            _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, K[0], scratch, DERIVATIVE)
+        for i in range(1, _STAGES):
+            _stage(i, t, h, tm, s, K, noise_k, plant, faults, ctrl, obs, ws, tmp, scratch)
+        for j in range(ns):
+            acc = 0.0
+            for q in range(_STAGES):
+                acc += _B[q] * K[q, j]
+            s_new[j] = s[j] + h * acc
+        _rhs(t + h, tm, s_new, noise_k, plant, faults, ctrl, obs, ws, K[_STAGES], scratch,
+             DERIVATIVE)
+        # samples in [t, t + h), and t + h itself on the last step
+        end = t + h
+        first = recorded
+        while recorded < n_out and (t_out[recorded] < end - 1e-9 * h
+                                    or (last and t_out[recorded] <= end + 1e-9 * h)):
+            recorded += 1
+        bad = _diverged(s_new, x_trim, bound)
+        if bad:  # keep only the samples at the start of the failed step
+            stop = first
+            while stop < recorded and t_out[stop] <= t + 1e-9 * h:
+                _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds_scratch, rec,
+                     SIGNALS)
+                _record(stop, t_out[stop], s, n, rec, out_t, out_x, out_uc, out_u, out_y,
+                        out_xhat, out_nu, out_ey)
+                stop += 1
+            recorded = stop
+            status = STATUS_DIVERGED
+            t_end = end
+            break
+        if recorded > first:
+            for i in range(_STAGES + 1, _EXTENDED):
+                _stage(i, t, h, tm, s, K, noise_k, plant, faults, ctrl, obs, ws, tmp,
+                       scratch)
+            for j in range(ns):  # dense-output coefficients
+                dy = s_new[j] - s[j]
+                F[0, j] = dy
+                F[1, j] = h * K[0, j] - dy
+                F[2, j] = 2.0 * dy - h * (K[_STAGES, j] + K[0, j])
+                for r in range(4):
+                    acc = 0.0
+                    for q in range(_EXTENDED):
+                        acc += _D[r, q] * K[q, j]
+                    F[3 + r, j] = h * acc
+            for i in range(first, recorded):
+                theta = (t_out[i] - t) / h
+                for j in range(ns):
+                    acc = 0.0
+                    for r in range(6, -1, -1):
+                        acc = (acc + F[r, j]) * (theta if r % 2 == 0 else 1.0 - theta)
+                    tmp[j] = s[j] + acc
+                sample_tm = tm if t_out[i] < end - 1e-9 * h else end + 1e-12
+                _rhs(t_out[i], sample_tm, tmp, noise_k, plant, faults, ctrl, obs, ws,
+                     ds_scratch, rec, SIGNALS)
+                _record(i, t_out[i], tmp, n, rec, out_t, out_x, out_uc, out_u, out_y,
+                        out_xhat, out_nu, out_ey)
+        for j in range(ns):
+            s[j] = s_new[j]
+            K[0, j] = K[_STAGES, j]
+        reuse = obs is None
     return status, recorded, t_end

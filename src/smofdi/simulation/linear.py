@@ -55,7 +55,7 @@ def _linear_rhs(a, s, noise_k, plant, signals, obs, ws, ds, rec):  # pragma: no 
             acc += D[j, k] * H[a, k]
         ds[j] = acc
     measure(C, s[:n], noise_k, y, rec_y)
-    observers_rhs(s, n, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu, rec_ey)
+    observers_rhs(s, n, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu, rec_ey, True)
 
 
 @numba.njit(cache=True, nogil=True)

@@ -15,6 +15,8 @@ __all__ = ["Scenario", "Uncertainty", "ManeuverComponent", "Maneuver", "MANEUVER
            "maneuver"]
 
 DOUBLET, SINE = 0, 1
+#: integration methods of the simulation engine
+METHODS = ("rk4", "dop853")
 
 
 @dataclass(frozen=True)
@@ -145,6 +147,12 @@ class Scenario:
     maneuver : Maneuver
     record_every : int  keep every k-th step (the last point is always kept)
     label : str
+    method : str  ``"rk4"`` (classical Runge-Kutta, the default) or ``"dop853"``
+        (Dormand-Prince order 8: far longer steps for the same accuracy on a smooth loop;
+        with observers their step rule still bounds ``dt``)
+    output_dt : float or None  with ``"dop853"``, record on the uniform grid
+        ``0, output_dt, 2 output_dt, ...`` (and the end) by the method's 7th-order dense
+        output, independently of the step; ``None`` records the steps (``record_every``)
     """
 
     duration: float = 20.0
@@ -157,6 +165,8 @@ class Scenario:
     maneuver: Maneuver = field(default_factory=lambda: MANEUVERS["none"])
     record_every: int = 1
     label: str = ""
+    method: str = "rk4"
+    output_dt: float | None = None
 
     def __post_init__(self):
         if not (math.isfinite(self.duration) and self.duration > 0):
@@ -179,6 +189,15 @@ class Scenario:
         object.__setattr__(self, "maneuver", maneuver(self.maneuver))
         if int(self.record_every) < 1:
             raise ValueError("record_every must be a positive integer")
+        if self.method not in METHODS:
+            raise ValueError(f"unknown method {self.method!r}; choose one of {METHODS}")
+        if self.output_dt is not None:
+            if self.method != "dop853":
+                raise ValueError("output_dt needs method='dop853' (its dense output); with "
+                                 "'rk4' choose the samples with dt and record_every")
+            if not (math.isfinite(self.output_dt) and 0 < self.output_dt <= self.duration):
+                raise ValueError(f"output_dt must be positive and at most the duration, got "
+                                 f"{self.output_dt}")
 
     def breakpoints(self) -> np.ndarray:
         """Times the step grid must land on: 0, the end, fault and manoeuvre switches."""
@@ -189,13 +208,35 @@ class Scenario:
             times.update(component.switch_times)
         return np.array(sorted(t for t in times if 0.0 <= t <= self.duration))
 
+    def output_times(self, grid: np.ndarray) -> np.ndarray:
+        """The recorded times for the step grid ``grid`` (see ``record_every``, ``output_dt``)."""
+        if self.output_dt is None:
+            times = grid[::int(self.record_every)]
+        else:
+            count = math.floor(self.duration / self.output_dt * (1 + 1e-12))
+            times = np.arange(count + 1) * self.output_dt
+        if times[-1] < grid[-1] - 1e-12 * self.duration:
+            times = np.append(times, grid[-1])
+        return times
+
     def time_grid(self, max_step: float = math.inf) -> np.ndarray:
         """Step times: uniform between breakpoints, no step longer than ``dt`` (or
         ``max_step``, the observers' step rule, when shorter)."""
         points = self.breakpoints()
         dt = min(self.dt, max_step)
-        pieces = [points[:1]]
-        for a, b in zip(points[:-1], points[1:], strict=True):
-            steps = max(1, math.ceil((b - a) / dt - 1e-9))
-            pieces.append(np.linspace(a, b, steps + 1)[1:])
-        return np.concatenate(pieces)
+        a, b = points[:-1], points[1:]
+        counts = np.maximum(1, np.ceil((b - a) / dt - 1e-9)).astype(np.int64)
+        segment = np.repeat(np.arange(a.size), counts)
+        first = np.cumsum(counts) - counts  # index of each segment's first step
+        i = np.arange(1, counts.sum() + 1) - first[segment]
+        grid = np.empty(counts.sum() + 1)
+        grid[0] = points[0]
+        grid[1:] = a[segment] + (b - a)[segment] * (i / counts[segment])
+        grid[first + counts] = b  # the breakpoints exactly
+        return grid
+
+    def restarts(self, grid: np.ndarray) -> np.ndarray:
+        """For each step of ``grid``, whether it starts on a breakpoint."""
+        flags = np.zeros(grid.size - 1, dtype=bool)
+        flags[np.searchsorted(grid, self.breakpoints()[:-1])] = True
+        return flags
