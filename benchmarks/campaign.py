@@ -1,7 +1,7 @@
 """Benchmark: campaign throughput (runs/s) with 1 and 2 local workers and on a 2-worker local
 Dask cluster started here, and the projected time of the 10,000-run paper campaign.
 
-    python benchmarks/campaign.py [--runs 120] [--full]
+    python benchmarks/campaign.py [--runs 120] [--rounds 3] [--full]
 
 ``--full`` runs the whole 10,000-run paper campaign on 2 local workers instead of projecting.
 Prints one JSON object.
@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import tempfile
 import time
 from dataclasses import replace
@@ -32,6 +33,7 @@ def timed_campaign(config, runs, **kwargs) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=120)
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--full", action="store_true")
     args = parser.parse_args()
     config = replace(load_campaign("paper"), runs=10_000)
@@ -41,10 +43,17 @@ def main() -> None:
     _context(config)
     results = {"campaign": "paper (stuck + PLOE on every actuator, dispersions)",
                "prepare_s": prepare_s, "runs_measured": args.runs}
-    for workers in (1, 2):
-        seconds = timed_campaign(config, args.runs, workers=workers)
-        results[f"throughput_{workers}_local"] = args.runs / seconds
+    # the VM's two cores are noisy: alternate 1 and 2 workers and take medians
+    rounds = {1: [], 2: []}
+    for _ in range(args.rounds):
+        for workers in (1, 2):
+            rounds[workers].append(args.runs / timed_campaign(config, args.runs,
+                                                              workers=workers))
+    for workers, values in rounds.items():
+        results[f"throughput_{workers}_local"] = statistics.median(values)
     results["scaling_1_to_2"] = results["throughput_2_local"] / results["throughput_1_local"]
+    results["scaling_1_to_2_rounds"] = [b / a for a, b in zip(rounds[1], rounds[2],
+                                                              strict=True)]
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",

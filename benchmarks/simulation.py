@@ -58,6 +58,32 @@ def cold_compile_seconds() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def two_process_scaling() -> float:
+    """The machine's own 1 -> 2 core scaling: the same compiled loop alone in one process,
+    then in two processes at once (no threads, no shared state): the ceiling for any batch."""
+    import subprocess
+    import sys
+
+    code = ("import sys, time; from smofdi.pipeline import closed_loop; "
+            "from smofdi.simulation import Scenario; s = closed_loop().simulator(); "
+            "r = Scenario(duration=400.0, dt=0.02, record_every=1000); s.run(r); "
+            "print('ready', flush=True); sys.stdin.readline(); t = time.perf_counter(); "
+            "[s.run(r) for _ in range(4)]; print(time.perf_counter() - t)")
+
+    def together(n):
+        procs = [subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                                  stdout=subprocess.PIPE, text=True) for _ in range(n)]
+        for p in procs:
+            p.stdout.readline()
+        for p in procs:
+            p.stdin.write("go\n")
+            p.stdin.flush()
+        return max(float(p.communicate()[0]) for p in procs)
+
+    ratios = [2 * together(1) / together(2) for _ in range(3)]
+    return statistics.median(ratios)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeats", type=int, default=5)
@@ -145,10 +171,15 @@ def main() -> None:
     batch = [Scenario(duration=20.0, dt=engine["dt"], faults=(FAULT,),
                       initial_state=tuple(rng.normal(0.0, 0.01, 6)), method="dop853",
                       output_dt=0.02) for _ in range(args.batch)]
-    throughput = {}
-    for workers in (1, 2):
-        seconds, _ = median_time(lambda w=workers: sim.run_batch(batch, workers=w), 3)
-        throughput[workers] = args.batch / seconds
+    # the VM's two cores are noisy: alternate 1 and 2 workers and take medians
+    rounds = {1: [], 2: []}
+    for _ in range(5):
+        for workers in (1, 2):
+            start = time.perf_counter()
+            sim.run_batch(batch, workers=workers)
+            rounds[workers].append(args.batch / (time.perf_counter() - start))
+    throughput = {w: statistics.median(v) for w, v in rounds.items()}
+    ratios = [b / a for a, b in zip(rounds[1], rounds[2], strict=True)]
 
     print(json.dumps({
         "scenario": "20 s, nonlinear HSV (winged-cone, Mach 15) + LQR + stuck 0.006 rad on "
@@ -175,6 +206,8 @@ def main() -> None:
         "throughput_1_core": throughput[1],
         "throughput_2_cores": throughput[2],
         "scaling_1_to_2": throughput[2] / throughput[1],
+        "scaling_1_to_2_rounds": ratios,
+        "scaling_ceiling_two_processes": two_process_scaling(),
         "cpu_count": os.cpu_count(),
     }, indent=2))
 

@@ -153,8 +153,12 @@ def test_step_rule_prevents_numerical_chattering():
     limit = design.max_step()
     form = design.observer_form()
     stiffness = form.stiffness()
-    assert limit == pytest.approx(1.0 / stiffness)
+    assert limit == pytest.approx(2.0 / stiffness)
     assert stiffness >= design.rho / design.sigma * 0.5  # rho / sigma sets it
+    # at the limit RK4 damps every boundary-layer mode: |R(h lambda)| < 1
+    M = form.F - form.rho / form.sigma * form.Gn @ form.P2 @ form.C @ form.Hz
+    z = limit * np.linalg.eigvals(M)
+    assert np.all(np.abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24) < 1.0)
 
     def error(run):
         # settled reconstruction error of the constant fault

@@ -224,7 +224,7 @@ class SMODesign:
 
 
 def step_limit(form: ObserverForm) -> float:
-    """Step rule against chattering: ``dt <= 1 / |lambda|_max`` of the observer's linear part
+    """Step rule against chattering: ``dt <= 2 / |lambda|_max`` of the observer's linear part
     inside the boundary layer, ``F - (rho/sigma) G_n P2 C`` (so ``dt`` scales with
     ``sigma / rho``).
 
@@ -233,11 +233,13 @@ def step_limit(form: ObserverForm) -> float:
     exceeds 1 in modulus past ``z = -2.785``: a longer step makes the layer unstable, the
     output error leaves it, and the saturated injection then switches from step to step
     (numerical chattering) or the discrete loop settles on a spurious equilibrium with a wrong
-    reconstruction. ``|z| <= 1`` keeps a factor 2.8 from that edge, with ``R(z)`` in
-    ``[0.375, 1)``: a monotone, chatter-free decay.
+    reconstruction. ``|z| <= 2`` keeps every eigenvalue of the closed left half-plane inside
+    the stability region (``|R(z)| <= 0.75`` on the half-circle ``|z| = 2``) and, for the real
+    ones of a sliding mode observer, ``R(z)`` in ``[1/3, 1)``: a monotone, chatter-free decay.
+    Outside the layer the unit-vector injection has the smaller gain ``rho / ||P2 e_y||``.
     """
     stiffness = form.stiffness()
-    return 1.0 / stiffness if stiffness > 0 else np.inf
+    return 2.0 / stiffness if stiffness > 0 else np.inf
 
 
 def _check(A, C, E, what: str) -> CanonicalForm:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -212,7 +213,7 @@ class Simulator(BatchRunner):
         obs = self._packed["obs"] if no else None  # None compiles an observer-free loop
         s0, noise = self.initial_state(scenario), self._noise(scenario, steps)
         rows = RK4_ROWS if scenario.method == "rk4" else DOP853_ROWS
-        bufs = buffers(N_STATES, N_INPUTS, p, self.D.shape[1], no, s0.size, rows)
+        bufs = _scratch(p, self.D.shape[1], no, s0.size, rows)
         if scenario.method == "rk4":
             status, recorded, t_end = run_kernel(
                 t_grid, s0, noise, plant, faults, ctrl, obs, self.bound, every, bufs, *outputs)
@@ -334,6 +335,20 @@ class Simulator(BatchRunner):
             offset += form.nz
         code = STATUS_DIVERGED if status is Status.DIVERGED else 0
         return self._result(scenario, t, S[:, :N_STATES], y, uc, u, xhat, nu, ey, code, t_end)
+
+
+_THREAD = threading.local()
+
+
+def _scratch(p: int, h: int, no: int, ns: int, rows: int) -> tuple:
+    """This thread's kernel buffers for these sizes (the kernels overwrite them each run)."""
+    cache = getattr(_THREAD, "buffers", None)
+    if cache is None:
+        cache = _THREAD.buffers = {}
+    key = (p, h, no, ns, rows)
+    if key not in cache:
+        cache[key] = buffers(N_STATES, N_INPUTS, p, h, no, ns, rows)
+    return cache[key]
 
 
 def _midpoint(grid: np.ndarray, t: float) -> float:

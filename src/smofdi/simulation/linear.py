@@ -290,7 +290,7 @@ def simulate_linear(A, B, C, design, *, t_final: float, x0, u: Callable | None =
         dt = min(limit, t_final / 2000.0)
     elif check_step and dt > limit:
         raise ValueError(f"dt = {dt:g} s exceeds the chattering-free step {limit:.3g} s of this "
-                         f"design (1/|lambda| of the observer inside the boundary layer, "
+                         f"design (2/|lambda| of the observer inside the boundary layer, "
                          f"rho/sigma = {design.rho / design.sigma:.3g}); use a smaller dt or a "
                          f"wider boundary layer sigma")
     steps = max(1, int(np.ceil(t_final / dt - 1e-9)))

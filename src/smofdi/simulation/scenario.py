@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from ..faults import Fault
@@ -130,6 +131,25 @@ def maneuver(name: str | Maneuver | None) -> Maneuver:
         raise ValueError(f"unknown manoeuvre {name!r}; choose one of {sorted(MANEUVERS)}") from None
 
 
+@numba.njit(cache=True)
+def _uniform_pieces(points, dt):  # pragma: no cover
+    """Uniform steps of at most ``dt`` between consecutive ``points``, landing on each."""
+    counts = np.empty(points.size - 1, dtype=np.int64)
+    for k in range(points.size - 1):
+        counts[k] = max(1, math.ceil((points[k + 1] - points[k]) / dt - 1e-9))
+    grid = np.empty(counts.sum() + 1)
+    grid[0] = points[0]
+    i = 1
+    for k in range(points.size - 1):
+        a, b = points[k], points[k + 1]
+        for j in range(1, counts[k]):
+            grid[i] = a + (b - a) * (j / counts[k])
+            i += 1
+        grid[i] = b  # the breakpoint exactly
+        i += 1
+    return grid
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One simulated flight.
@@ -222,18 +242,7 @@ class Scenario:
     def time_grid(self, max_step: float = math.inf) -> np.ndarray:
         """Step times: uniform between breakpoints, no step longer than ``dt`` (or
         ``max_step``, the observers' step rule, when shorter)."""
-        points = self.breakpoints()
-        dt = min(self.dt, max_step)
-        a, b = points[:-1], points[1:]
-        counts = np.maximum(1, np.ceil((b - a) / dt - 1e-9)).astype(np.int64)
-        segment = np.repeat(np.arange(a.size), counts)
-        first = np.cumsum(counts) - counts  # index of each segment's first step
-        i = np.arange(1, counts.sum() + 1) - first[segment]
-        grid = np.empty(counts.sum() + 1)
-        grid[0] = points[0]
-        grid[1:] = a[segment] + (b - a)[segment] * (i / counts[segment])
-        grid[first + counts] = b  # the breakpoints exactly
-        return grid
+        return _uniform_pieces(self.breakpoints(), min(self.dt, max_step))
 
     def restarts(self, grid: np.ndarray) -> np.ndarray:
         """For each step of ``grid``, whether it starts on a breakpoint."""
