@@ -9,6 +9,7 @@ campaign interrupted anywhere (Ctrl-C, a killed process, a lost worker) resumes 
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -34,9 +35,15 @@ __all__ = ["prepare", "draw_run", "execute_chunk", "run_campaign", "CampaignStor
 _CONTEXTS: dict = {}
 
 
+@functools.lru_cache(maxsize=64)
+def _digest(config: CampaignConfig) -> str:
+    return config.digest()
+
+
 def _context(config: CampaignConfig, threshold: Threshold | None = None):
     """(closed loop, scheme, nominal simulator) for this process, built once per config."""
-    key = (config.digest(), None if threshold is None else (threshold.level, threshold.reference))
+    key = (_digest(config), None if threshold is None else (threshold.level,
+                                                             threshold.reference))
     if key not in _CONTEXTS:
         from ..detection.scheme import build_scheme
 
@@ -104,7 +111,7 @@ def _simulator(config, spec, loop, nominal: Simulator) -> Simulator:
         return nominal
     # model dispersion: the plant's mass differs; controller and observers stay nominal
     vehicle = replace(loop.model.vehicle, mass=loop.model.vehicle.mass * spec["mass_scale"])
-    return replace(nominal, model=loop.model.with_vehicle(vehicle))
+    return nominal.with_model(loop.model.with_vehicle(vehicle))
 
 
 def _one(config, threshold, spec) -> dict:

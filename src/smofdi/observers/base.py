@@ -74,19 +74,21 @@ class Observer(Protocol):
 
 def pack_observers(forms, n: int, m: int, p: int) -> tuple:
     """The observers' matrices stacked (zero-padded to the largest ``nz``) in the tuple
-    layout the compiled kernels read: ``(F, Bu, Ky, Gn, Hz, Hy, C, P2, rho, sigma, nz)``."""
+    layout the compiled kernels read: ``(F, Bu, Ky, Gn, Hz, Hy, Ez, Ey, P2, rho, sigma, nz)``
+    with ``Ez = C Hz`` and ``Ey = I - C Hy``, so that ``e_y = Ey y - Ez z`` without xhat."""
     no = len(forms)
     nz = max([f.nz for f in forms], default=1)
     F = np.zeros((no, nz, nz))
     Bu = np.zeros((no, nz, m))
     Ky, Gn = np.zeros((no, nz, p)), np.zeros((no, nz, p))
     Hz, Hy = np.zeros((no, n, nz)), np.zeros((no, n, p))
-    Co, P2 = np.zeros((no, p, n)), np.zeros((no, p, p))
+    Ez, Ey, P2 = np.zeros((no, p, nz)), np.zeros((no, p, p)), np.zeros((no, p, p))
     for o, f in enumerate(forms):
         k = f.nz
         F[o, :k, :k], Bu[o, :k], Ky[o, :k], Gn[o, :k] = f.F, f.Bu, f.Ky, f.Gn
-        Hz[o, :, :k], Hy[o], Co[o], P2[o] = f.Hz, f.Hy, f.C, f.P2
+        Hz[o, :, :k], Hy[o], P2[o] = f.Hz, f.Hy, f.P2
+        Ez[o, :, :k], Ey[o] = f.C @ f.Hz, np.eye(p) - f.C @ f.Hy
     rho = np.array([f.rho for f in forms], dtype=float)
     sigma = np.array([max(f.sigma, 1e-300) for f in forms], dtype=float)
-    return (F, Bu, Ky, Gn, Hz, Hy, Co, P2, rho, sigma,
+    return (F, Bu, Ky, Gn, Hz, Hy, Ez, Ey, P2, rho, sigma,
             np.array([f.nz for f in forms], dtype=np.int64))

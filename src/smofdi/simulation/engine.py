@@ -10,6 +10,7 @@ the public model and fault objects, for checking.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import threading
@@ -120,6 +121,26 @@ class Simulator(BatchRunner):
             raise ValueError(f"observer names must be unique, got {names}")
         object.__setattr__(self, "_forms", tuple(forms))
         object.__setattr__(self, "_packed", self._pack())
+        from ..design.smo import step_limit
+
+        object.__setattr__(self, "_max_step",
+                           min([step_limit(f) for f in forms], default=np.inf))
+        # observers start from the first measurement: z(0) = Hz^+ (C^+ - Hy) y(0)
+        object.__setattr__(self, "_z0", tuple(
+            np.linalg.pinv(f.Hz) @ (np.linalg.pinv(f.C) - f.Hy) for f in forms))
+
+    def with_model(self, model: HSVModel) -> Simulator:
+        """The same loop and observers around another plant (a dispersed model of the same
+        vehicle: same state layout); the observers are not re-validated or re-packed."""
+        if not isinstance(model, HSVModel):
+            raise ValueError(f"with_model needs an HSVModel, got {type(model).__name__}")
+        other = copy.copy(self)
+        object.__setattr__(other, "model", model)
+        object.__setattr__(other, "_packed", {**self._packed, "plant_static": (
+            (model.params,) + self._packed["plant_static"][1:])})
+        if model.flight_table is not self.model.flight_table:
+            object.__setattr__(other, "_packed", other._pack())
+        return other
 
     # ------------------------------------------------------------------ packing
     def _check_form(self, form: ObserverForm) -> None:
@@ -171,9 +192,7 @@ class Simulator(BatchRunner):
     def max_step(self) -> float:
         """The largest step the observers allow (see :func:`smofdi.design.smo.step_limit`);
         :meth:`run` shortens a scenario's ``dt`` to it."""
-        from ..design.smo import step_limit
-
-        return min([step_limit(f) for f in self._forms], default=np.inf)
+        return self._max_step
 
     def initial_state(self, scenario: Scenario) -> np.ndarray:
         """Plant at trim + the scenario's deviation; observers start from the first
@@ -183,9 +202,7 @@ class Simulator(BatchRunner):
         if self.limits.time_constant > 0:
             parts.append(np.zeros(N_INPUTS))
         y0 = self.C @ deviation
-        for f in self._forms:
-            xhat0 = np.linalg.pinv(f.C) @ y0 - f.Hy @ y0
-            parts.append(np.linalg.lstsq(f.Hz, xhat0, rcond=None)[0])
+        parts.extend(z0 @ y0 for z0 in self._z0)
         return np.concatenate(parts)
 
     # ------------------------------------------------------------------ running

@@ -85,32 +85,33 @@ def measure(C, x, noise_k, y, rec_y):  # pragma: no cover
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def observers_rhs(s, offset, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu, rec_ey,
-                  derivative):  # pragma: no cover
+                  derivative, record):  # pragma: no cover
     """Derivatives of every observer's state (eqs. (10)-(11) in observer form) from
-    ``s[offset:]``, given the command ``uc`` and measurement ``y``; records xhat, nu, e_y.
-    With ``derivative`` false only the records are computed."""
-    (oF, oBu, oKy, oGn, oHz, oHy, oC, oP2, orho, osig, onz) = obs
+    ``s[offset:]``, given the command ``uc`` and measurement ``y``; records nu, e_y and,
+    with ``record``, xhat. With ``derivative`` false only the records are computed."""
+    (oF, oBu, oKy, oGn, oHz, oHy, oEz, oEy, oP2, orho, osig, onz) = obs
     n = xh.shape[0]
     m = uc.shape[0]
     p = y.shape[0]
     for o in range(onz.shape[0]):
         nz = onz[o]
         z = s[offset:offset + nz]
-        for j in range(n):  # xhat = Hz z + Hy y
+        for r in range(p):  # e_y = y - C xhat = (I - C Hy) y - C Hz z
             acc = 0.0
+            for q in range(p):
+                acc += oEy[o, r, q] * y[q]
             for q in range(nz):
-                acc += oHz[o, j, q] * z[q]
-            for r in range(p):
-                acc += oHy[o, j, r] * y[r]
-            xh[j] = acc
-        for j in range(n):
-            rec_xhat[o, j] = xh[j]
-        for r in range(p):  # e_y = y - C xhat
-            acc = y[r]
-            for j in range(n):
-                acc -= oC[o, r, j] * xh[j]
+                acc -= oEz[o, r, q] * z[q]
             ey[r] = acc
             rec_ey[o, r] = acc
+        if record:
+            for j in range(n):  # xhat = Hz z + Hy y
+                acc = 0.0
+                for q in range(nz):
+                    acc += oHz[o, j, q] * z[q]
+                for r in range(p):
+                    acc += oHy[o, j, r] * y[r]
+                rec_xhat[o, j] = acc
         norm = 0.0
         for r in range(p):
             acc = 0.0
@@ -199,7 +200,7 @@ def _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds, rec, mode):  # pra
     if obs is not None:
         measure(C, xt, noise_k, y, rec_y)
         observers_rhs(s, n + (m if has_actuator else 0), uc, y, obs, xh, ey, w, nu, ds,
-                      rec_xhat, rec_nu, rec_ey, derivative)
+                      rec_xhat, rec_nu, rec_ey, derivative, mode != DERIVATIVE)
     elif mode != DERIVATIVE:
         measure(C, xt, noise_k, y, rec_y)
 

@@ -55,14 +55,14 @@ def _linear_rhs(a, s, noise_k, plant, signals, obs, ws, ds, rec):  # pragma: no 
             acc += D[j, k] * H[a, k]
         ds[j] = acc
     measure(C, s[:n], noise_k, y, rec_y)
-    observers_rhs(s, n, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu, rec_ey, True)
+    observers_rhs(s, n, uc, y, obs, xh, ey, w, nu, ds, rec_xhat, rec_nu, rec_ey, True, True)
 
 
 @numba.njit(cache=True, nogil=True)
 def _linear_kernel(t, s0, noise, plant, signals, obs, bound, out_x, out_uc, out_u, out_y,
                    out_xhat, out_nu, out_ey):  # pragma: no cover
     n, m, p = plant[0].shape[0], plant[1].shape[1], plant[2].shape[0]
-    no = obs[10].shape[0]
+    no = obs[-1].shape[0]
     ns = s0.size
     ws = (np.empty(n), np.empty(m), np.empty(p), np.empty(n), np.empty(p), np.empty(p),
           np.empty(p))
