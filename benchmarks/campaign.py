@@ -3,7 +3,8 @@ Dask cluster started here, and the projected time of the 10,000-run paper campai
 
     python benchmarks/campaign.py [--runs 120] [--rounds 3] [--full]
 
-``--full`` runs the whole 10,000-run paper campaign on 2 local workers instead of projecting.
+``--full`` also runs the whole 10,000-run paper campaign on 2 local workers, end to end by
+the command line in a fresh process, instead of only projecting it.
 Prints one JSON object.
 """
 
@@ -65,8 +66,22 @@ def main() -> None:
         results["dask_warmup_s"] = warm
     projected = prepare_s + 10_000 / results["throughput_2_local"]
     results["paper_10000_projected_s"] = projected
-    if args.full:
-        results["paper_10000_measured_s"] = prepare_s + timed_campaign(config, 10_000, workers=2)
+    if args.full:  # the user's command, end to end in a fresh process (summary and report too)
+        import subprocess
+        import sys
+
+        from smofdi._config import shipped_path
+
+        with tempfile.TemporaryDirectory() as out:
+            source = shipped_path("campaigns", "paper").read_text()
+            path = os.path.join(out, "paper_10000.toml")
+            with open(path, "w") as handle:
+                handle.write(source.replace("runs = 1000\n", "runs = 10000\n", 1))
+            start = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "smofdi", "campaign", path, "--workers", "2",
+                            "--out", os.path.join(out, "run")], check=True,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            results["paper_10000_measured_s"] = time.perf_counter() - start
     results["target_10000_under_300_s"] = bool(
         results.get("paper_10000_measured_s", projected) < 300)
     results["cpu_count"] = os.cpu_count()

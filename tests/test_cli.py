@@ -36,6 +36,7 @@ def test_readable_tables_without_json():
     (("simulate", "--fault", "stuck:7:0.006:5:10"), "out of range"),
     (("simulate", "--fault", "ploe:2:1.4:5:10"), "[0, 1]"),
     (("simulate", "--fault", "stuck:1:0.006:30:40", "--duration", "5"), "after the end"),
+    (("simulate", "--output-dt", "0.01"), "output_dt needs method='dop853'"),
 ])
 def test_bad_options_exit_non_zero_with_a_one_line_reason(args, reason):
     done = run(*args)

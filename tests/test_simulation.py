@@ -309,3 +309,23 @@ def test_scenario_rejects_bad_input():
 def test_simulator_rejects_a_wrong_gain_shape(loop):
     with pytest.raises(ValueError, match=r"K must have shape \(4, 6\)"):
         Simulator(loop.model, loop.trim, np.zeros((6, 4)))
+
+
+def test_with_model_equals_a_simulator_built_for_the_dispersed_plant(loop):
+    from dataclasses import replace
+
+    from smofdi.observers.baselines import luenberger
+
+    observer = luenberger(loop.linear.A, loop.linear.B, loop.linear.C)
+    nominal = loop.simulator(observers=(observer,))
+    vehicle = replace(loop.model.vehicle, mass=loop.model.vehicle.mass * 1.02)
+    dispersed = loop.model.with_vehicle(vehicle)
+    scenario = Scenario(duration=3.0, dt=0.01, initial_state=PERTURBED)
+    fast = nominal.with_model(dispersed).run(scenario)
+    fresh = replace(nominal, model=dispersed).run(scenario)
+    np.testing.assert_array_equal(fast.x, fresh.x)
+    np.testing.assert_array_equal(fast.observers["luenberger"].xhat,
+                                  fresh.observers["luenberger"].xhat)
+    assert np.max(np.abs(fast.x - nominal.run(scenario).x)) > 1e-9  # the mass matters
+    with pytest.raises(ValueError, match="with_model needs an HSVModel"):
+        nominal.with_model("winged-cone")

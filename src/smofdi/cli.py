@@ -307,6 +307,11 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("simulation")
     group.add_argument("--duration", type=_finite_float, default=20.0, help="seconds (20)")
     group.add_argument("--dt", type=_finite_float, default=0.005, help="largest step, s (0.005)")
+    group.add_argument("--method", choices=("rk4", "dop853"), default="rk4",
+                       help="integrator: classical RK4 (default) or DOP853, order 8 with dense "
+                            "output (the observers' step rule still bounds the step)")
+    group.add_argument("--output-dt", type=_finite_float, default=None, metavar="S",
+                       help="with --method dop853: record every S seconds by dense output")
     group.add_argument("--fault", type=_fault, action="append", default=[], metavar="SPEC",
                        help="a fault, KIND:ACTUATOR:VALUE:START:END (repeatable)")
     group.add_argument("--absolute-stuck", action="store_true",
@@ -336,7 +341,8 @@ def _scenario_from_args(args: argparse.Namespace):
                              f"after the end of the run ({args.duration} s)")
     uncertainty = Uncertainty.none() if args.no_uncertainty else Uncertainty()
     return Scenario(duration=args.duration, dt=args.dt, faults=faults, initial_state=args.x0,
-                    uncertainty=uncertainty, maneuver=args.maneuver)
+                    uncertainty=uncertainty, maneuver=args.maneuver, method=args.method,
+                    output_dt=args.output_dt)
 
 
 @command("simulate")

@@ -33,6 +33,7 @@ __all__ = ["prepare", "draw_run", "execute_chunk", "run_campaign", "CampaignStor
            "chunk_ids"]
 
 _CONTEXTS: dict = {}
+_THRESHOLDS: dict = {}
 
 
 @functools.lru_cache(maxsize=64)
@@ -58,7 +59,15 @@ def _context(config: CampaignConfig, threshold: Threshold | None = None):
 
 def prepare(config: CampaignConfig) -> Threshold:
     """Design the observers and calibrate the threshold on fault-free runs (their draws use
-    ``default_rng([seed, 2**32])``, apart from every campaign run)."""
+    ``default_rng([seed, 2**32])``, apart from every campaign run). Deterministic, so it is
+    computed once per configuration and process."""
+    key = _digest(config)
+    if key not in _THRESHOLDS:
+        _THRESHOLDS[key] = _calibrate(config)
+    return _THRESHOLDS[key]
+
+
+def _calibrate(config: CampaignConfig) -> Threshold:
     from ..study import calibrated_scheme
 
     loop, scheme, _ = _context(config)

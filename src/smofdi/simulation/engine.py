@@ -104,9 +104,9 @@ class Simulator(BatchRunner):
     bound: np.ndarray = field(default_factory=lambda: DEFAULT_BOUND.copy())
 
     def __post_init__(self):
-        object.__setattr__(self, "K", as_matrix("K", self.K, (N_INPUTS, N_STATES)))
-        object.__setattr__(self, "C", as_matrix("C", self.C, (None, N_STATES)))
-        object.__setattr__(self, "D", as_matrix("D", self.D, (N_STATES, None)))
+        object.__setattr__(self, "K", _kernel_array(as_matrix("K", self.K, (N_INPUTS, N_STATES))))
+        object.__setattr__(self, "C", _kernel_array(as_matrix("C", self.C, (None, N_STATES))))
+        object.__setattr__(self, "D", _kernel_array(as_matrix("D", self.D, (N_STATES, None))))
         object.__setattr__(self, "observers", tuple(self.observers))
         forms = []
         for observer in self.observers:
@@ -137,7 +137,7 @@ class Simulator(BatchRunner):
         other = copy.copy(self)
         object.__setattr__(other, "model", model)
         object.__setattr__(other, "_packed", {**self._packed, "plant_static": (
-            (model.params,) + self._packed["plant_static"][1:])})
+            (_kernel_array(model.params),) + self._packed["plant_static"][1:])})
         if model.flight_table is not self.model.flight_table:
             object.__setattr__(other, "_packed", other._pack())
         return other
@@ -157,9 +157,9 @@ class Simulator(BatchRunner):
     def _pack(self):
         t = self.model.flight_table
         return {
-            "plant_static": (self.model.params, t.poly, t.group_channel, t.group_index,
-                             np.asarray(self.trim.x, float), np.asarray(self.trim.u, float),
-                             self.D),
+            "plant_static": tuple(_kernel_array(a) for a in (
+                self.model.params, t.poly, t.group_channel, t.group_index,
+                np.asarray(self.trim.x, float), np.asarray(self.trim.u, float), self.D)),
             "obs": pack_observers(self._forms, N_STATES, N_INPUTS, self.C.shape[0]),
         }
 
@@ -355,6 +355,13 @@ class Simulator(BatchRunner):
 
 
 _THREAD = threading.local()
+
+
+def _kernel_array(a: np.ndarray) -> np.ndarray:
+    """``a`` as a writeable C-contiguous array (a copy only when needed): numba compiles a
+    kernel per array type, and read-only is a type of its own, so every run must pass the
+    same kind (a read-only gain would cost a second ~40 s compile)."""
+    return np.require(a, requirements=["C", "W"])
 
 
 def _scratch(p: int, h: int, no: int, ns: int, rows: int) -> tuple:

@@ -274,13 +274,14 @@ def run_kernel(t_grid, s0, noise, plant, faults, ctrl, obs, bound, record_every,
 
     ``bufs`` comes from :func:`buffers` with ``RK4_ROWS`` rows. Returns ``(status, recorded,
     t_end)``. A step whose state is non-finite or whose deviation from trim exceeds
-    ``bound`` ends the run with ``STATUS_DIVERGED``.
+    ``bound`` ends the run with ``STATUS_DIVERGED``. (One call site of the inlined right-hand
+    side, in the stage loop, keeps the compile time down.)
     """
     x_trim = plant[4]
     n = x_trim.shape[0]
     ns = s0.shape[0]
     ws, rec, scratch, work = bufs
-    s, k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4], work[5]
+    s, K, tmp = work[0], work[1:5], work[5]
     for j in range(ns):
         s[j] = s0[j]
     steps = t_grid.shape[0] - 1
@@ -297,28 +298,27 @@ def run_kernel(t_grid, s0, noise, plant, faults, ctrl, obs, bound, record_every,
             h = 0.0
             tm = t + 1e-12
             noise_k = noise[steps - 1] if steps > 0 else noise[0]
-        if k % record_every == 0 or k == steps:
-            _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, k1, rec, BOTH)
-            _record(recorded, t, s, n, rec, out_t, out_x, out_uc, out_u, out_y, out_xhat,
-                    out_nu, out_ey)
-            recorded += 1
-        elif k < steps:
-            _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, k1, scratch, DERIVATIVE)
+        record = k % record_every == 0 or k == steps
+        for stage in range(1 if k == steps else 4):
+            if stage == 0:
+                ts, a = t, 0.0
+            elif stage < 3:
+                ts, a = t + 0.5 * h, 0.5 * h
+            else:
+                ts, a = t + h, h
+            for j in range(ns):
+                tmp[j] = s[j] + a * K[stage - 1, j] if stage > 0 else s[j]
+            keep = stage == 0 and record
+            _rhs(ts, tm, tmp, noise_k, plant, faults, ctrl, obs, ws, K[stage],
+                 rec if keep else scratch, BOTH if keep else DERIVATIVE)
+            if keep:
+                _record(recorded, t, s, n, rec, out_t, out_x, out_uc, out_u, out_y, out_xhat,
+                        out_nu, out_ey)
+                recorded += 1
         if k == steps:
             break
         for j in range(ns):
-            tmp[j] = s[j] + 0.5 * h * k1[j]
-        _rhs(t + 0.5 * h, tm, tmp, noise_k, plant, faults, ctrl, obs, ws, k2, scratch,
-             DERIVATIVE)
-        for j in range(ns):
-            tmp[j] = s[j] + 0.5 * h * k2[j]
-        _rhs(t + 0.5 * h, tm, tmp, noise_k, plant, faults, ctrl, obs, ws, k3, scratch,
-             DERIVATIVE)
-        for j in range(ns):
-            tmp[j] = s[j] + h * k3[j]
-        _rhs(t + h, tm, tmp, noise_k, plant, faults, ctrl, obs, ws, k4, scratch, DERIVATIVE)
-        for j in range(ns):
-            s[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            s[j] += h / 6.0 * (K[0, j] + 2.0 * K[1, j] + 2.0 * K[2, j] + K[3, j])
         if _diverged(s, x_trim, bound):
             status = STATUS_DIVERGED
             t_end = t_grid[k + 1]
@@ -380,43 +380,30 @@ def run_kernel_dop853(t_grid, restart, s0, noise, plant, faults, ctrl, obs, boun
     for k in range(steps):
         t = t_grid[k]
         h = t_grid[k + 1] - t
+        end = t + h
         tm = t + 0.5 * h
         noise_k = noise[k]
         last = k == steps - 1
-        if not reuse or restart[k]:
-            _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, K[0], scratch, DERIVATIVE)
-        for i in range(1, _STAGES):
-            _stage(i, t, h, tm, s, K, noise_k, plant, faults, ctrl, obs, ws, tmp, scratch)
-        for j in range(ns):
-            acc = 0.0
-            for q in range(_STAGES):
-                acc += _B[q] * K[q, j]
-            s_new[j] = s[j] + h * acc
-        _rhs(t + h, tm, s_new, noise_k, plant, faults, ctrl, obs, ws, K[_STAGES], scratch,
-             DERIVATIVE)
-        # samples in [t, t + h), and t + h itself on the last step
-        end = t + h
+        # samples of this step: in [t, t + h), and t + h itself on the last step
         first = recorded
-        while recorded < n_out and (t_out[recorded] < end - 1e-9 * h
-                                    or (last and t_out[recorded] <= end + 1e-9 * h)):
-            recorded += 1
+        stop = first
+        while stop < n_out and (t_out[stop] < end - 1e-9 * h
+                                or (last and t_out[stop] <= end + 1e-9 * h)):
+            stop += 1
+        # stage 0 (unless the last step's f(t + h) is valid here), 1-11, 12 = f(t + h) at
+        # the new state (A[12] = B), and 13-15 when samples need the dense output
+        for i in range(0 if not reuse or restart[k] else 1, _EXTENDED if stop > first
+                       else _STAGES + 1):
+            _stage(i, t, h, tm, s, K, noise_k, plant, faults, ctrl, obs, ws, tmp, scratch)
+            if i == _STAGES:
+                for j in range(ns):
+                    s_new[j] = tmp[j]
         bad = _diverged(s_new, x_trim, bound)
         if bad:  # keep only the samples at the start of the failed step
             stop = first
-            while stop < recorded and t_out[stop] <= t + 1e-9 * h:
-                _rhs(t, tm, s, noise_k, plant, faults, ctrl, obs, ws, ds_scratch, rec,
-                     SIGNALS)
-                _record(stop, t_out[stop], s, n, rec, out_t, out_x, out_uc, out_u, out_y,
-                        out_xhat, out_nu, out_ey)
+            while stop < n_out and t_out[stop] <= t + 1e-9 * h:
                 stop += 1
-            recorded = stop
-            status = STATUS_DIVERGED
-            t_end = end
-            break
-        if recorded > first:
-            for i in range(_STAGES + 1, _EXTENDED):
-                _stage(i, t, h, tm, s, K, noise_k, plant, faults, ctrl, obs, ws, tmp,
-                       scratch)
+        elif stop > first:
             for j in range(ns):  # dense-output coefficients
                 dy = s_new[j] - s[j]
                 F[0, j] = dy
@@ -427,18 +414,26 @@ def run_kernel_dop853(t_grid, restart, s0, noise, plant, faults, ctrl, obs, boun
                     for q in range(_EXTENDED):
                         acc += _D[r, q] * K[q, j]
                     F[3 + r, j] = h * acc
-            for i in range(first, recorded):
-                theta = (t_out[i] - t) / h
-                for j in range(ns):
+        for i in range(first, stop):
+            theta = (t_out[i] - t) / h
+            for j in range(ns):
+                if bad:
+                    tmp[j] = s[j]
+                else:
                     acc = 0.0
                     for r in range(6, -1, -1):
                         acc = (acc + F[r, j]) * (theta if r % 2 == 0 else 1.0 - theta)
                     tmp[j] = s[j] + acc
-                sample_tm = tm if t_out[i] < end - 1e-9 * h else end + 1e-12
-                _rhs(t_out[i], sample_tm, tmp, noise_k, plant, faults, ctrl, obs, ws,
-                     ds_scratch, rec, SIGNALS)
-                _record(i, t_out[i], tmp, n, rec, out_t, out_x, out_uc, out_u, out_y,
-                        out_xhat, out_nu, out_ey)
+            sample_tm = tm if t_out[i] < end - 1e-9 * h else end + 1e-12
+            _rhs(t_out[i], sample_tm, tmp, noise_k, plant, faults, ctrl, obs, ws, ds_scratch,
+                 rec, SIGNALS)
+            _record(i, t_out[i], tmp, n, rec, out_t, out_x, out_uc, out_u, out_y, out_xhat,
+                    out_nu, out_ey)
+        recorded = stop
+        if bad:
+            status = STATUS_DIVERGED
+            t_end = end
+            break
         for j in range(ns):
             s[j] = s_new[j]
             K[0, j] = K[_STAGES, j]
