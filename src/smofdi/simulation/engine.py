@@ -11,6 +11,7 @@ the public model and fault objects, for checking.
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import os
 import threading
@@ -36,7 +37,7 @@ from .kernel import (
     run_kernel_dop853,
 )
 from .results import SimulationResult, Status, assemble_result
-from .scenario import Scenario
+from .scenario import Scenario, Uncertainty
 
 __all__ = ["Simulator", "DEFAULT_BOUND"]
 
@@ -169,13 +170,11 @@ class Simulator(BatchRunner):
         if len(unc.amplitude) != h:
             raise ValueError(f"scenario uncertainty has {len(unc.amplitude)} channels but D has "
                              f"{h} columns")
-        plant = self._packed["plant_static"] + (
-            np.array(unc.amplitude), np.array(unc.frequency), np.array(unc.phase))
-        fa = fault_arrays(scenario.faults)
+        plant = self._packed["plant_static"] + _scenario_arrays(unc)
         lim = self.limits
-        faults = (fa["kind"], fa["actuator"], fa["start"], fa["end"], fa["p1"], fa["p2"],
-                  float(lim.position), float(lim.rate), float(lim.time_constant))
-        ctrl = (self.K, self.C) + scenario.maneuver.arrays()
+        faults = _scenario_arrays(scenario.faults) + (
+            float(lim.position), float(lim.rate), float(lim.time_constant))
+        ctrl = (self.K, self.C) + _scenario_arrays(scenario.maneuver)
         return plant, faults, ctrl
 
     def _noise(self, scenario: Scenario, steps: int) -> np.ndarray:
@@ -355,6 +354,18 @@ class Simulator(BatchRunner):
 
 
 _THREAD = threading.local()
+
+
+@functools.lru_cache(maxsize=4096)
+def _scenario_arrays(part) -> tuple:
+    """Kernel arrays of a frozen scenario part (uncertainty, faults or manoeuvre), built once
+    per distinct value: campaigns repeat the same few."""
+    if isinstance(part, Uncertainty):
+        return (np.array(part.amplitude), np.array(part.frequency), np.array(part.phase))
+    if isinstance(part, tuple):
+        fa = fault_arrays(part)
+        return (fa["kind"], fa["actuator"], fa["start"], fa["end"], fa["p1"], fa["p2"])
+    return part.arrays()
 
 
 def _kernel_array(a: np.ndarray) -> np.ndarray:

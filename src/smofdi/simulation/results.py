@@ -144,8 +144,9 @@ def assemble_result(scenario, forms, t, x, x_trim, y, u_c, u, xhat, nu, e_y, div
         estimate = nu[:, o] @ form.W.T if form.W is not None else None
         observers[form.name] = ObserverResult(form.name, xhat[:, o], e_y[:, o], nu[:, o],
                                               estimate)
-    active = np.column_stack([(t >= f.start) & (t < f.end) for f in scenario.faults]) \
-        if scenario.faults else np.zeros((t.size, 0), dtype=bool)
+    starts = np.array([f.start for f in scenario.faults])
+    ends = np.array([f.end for f in scenario.faults])
+    active = (t[:, None] >= starts) & (t[:, None] < ends)  # (T, faults)
     if diverged:
         status = Status.DIVERGED
         message = f"state left the bound ({bound_text}) at t = {t_end:.4g} s"

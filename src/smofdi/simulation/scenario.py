@@ -3,6 +3,7 @@ manoeuvre. Frozen and validated on construction."""
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -221,6 +222,10 @@ class Scenario:
 
     def breakpoints(self) -> np.ndarray:
         """Times the step grid must land on: 0, the end, fault and manoeuvre switches."""
+        return self._breakpoints.copy()
+
+    @functools.cached_property
+    def _breakpoints(self) -> np.ndarray:
         times = {0.0, float(self.duration)}
         for fault in self.faults:
             times.update((fault.start, fault.end))
@@ -242,10 +247,10 @@ class Scenario:
     def time_grid(self, max_step: float = math.inf) -> np.ndarray:
         """Step times: uniform between breakpoints, no step longer than ``dt`` (or
         ``max_step``, the observers' step rule, when shorter)."""
-        return _uniform_pieces(self.breakpoints(), min(self.dt, max_step))
+        return _uniform_pieces(self._breakpoints, min(self.dt, max_step))
 
     def restarts(self, grid: np.ndarray) -> np.ndarray:
         """For each step of ``grid``, whether it starts on a breakpoint."""
         flags = np.zeros(grid.size - 1, dtype=bool)
-        flags[np.searchsorted(grid, self.breakpoints()[:-1])] = True
+        flags[np.searchsorted(grid, self._breakpoints[:-1])] = True
         return flags
