@@ -1,7 +1,7 @@
 """Benchmark: campaign throughput (runs/s) with 1 and 2 local workers and on a 2-worker local
 Dask cluster started here, and the projected time of the 10,000-run paper campaign.
 
-    python benchmarks/campaign.py [--runs 120] [--rounds 3] [--full]
+    python benchmarks/campaign.py [--runs 120] [--rounds 5] [--full]
 
 ``--full`` also runs the whole 10,000-run paper campaign on 2 local workers, end to end by
 the command line in a fresh process, instead of only projecting it.
@@ -34,7 +34,7 @@ def timed_campaign(config, runs, **kwargs) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=120)
-    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--full", action="store_true")
     args = parser.parse_args()
     config = replace(load_campaign("paper"), runs=10_000)
@@ -44,7 +44,9 @@ def main() -> None:
     _context(config)
     results = {"campaign": "paper (stuck + PLOE on every actuator, dispersions)",
                "prepare_s": prepare_s, "runs_measured": args.runs}
-    # the VM's two cores are noisy: alternate 1 and 2 workers and take medians
+    # the VM's two cores are noisy: warm up both pools, alternate 1 and 2 workers, take medians
+    for workers in (1, 2):
+        timed_campaign(config, config.chunk_size, workers=workers)
     rounds = {1: [], 2: []}
     for _ in range(args.rounds):
         for workers in (1, 2):

@@ -7,7 +7,7 @@ samples (every 0.02 s: the engine's DOP853 by its dense output, RK4 by stepping 
 runs at the loosest setting that meets the accuracy target (max state error <= 1e-6 of each
 state's range), so the times compare equal output at equal accuracy. Prints one JSON object.
 
-    python benchmarks/simulation.py [--repeats 5] [--batch 64]
+    python benchmarks/simulation.py [--repeats 5] [--batch 256]
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import math
 import os
 import statistics
 import time
+from dataclasses import replace
 
 import control
 import numpy as np
@@ -58,6 +59,21 @@ def cold_compile_seconds() -> float:
     return float(out.stdout.strip().splitlines()[-1])
 
 
+def batch_scaling(sim, batch):
+    """Runs/s on 1 and 2 threads: both pools warmed up, then five alternating rounds (the
+    VM's two cores are noisy); medians and each round's ratio."""
+    for workers in (1, 2):
+        sim.run_batch(batch, workers=workers)
+    rounds = {1: [], 2: []}
+    for _ in range(5):
+        for workers in (1, 2):
+            start = time.perf_counter()
+            sim.run_batch(batch, workers=workers)
+            rounds[workers].append(len(batch) / (time.perf_counter() - start))
+    throughput = {w: statistics.median(v) for w, v in rounds.items()}
+    return throughput, [b / a for a, b in zip(rounds[1], rounds[2], strict=True)]
+
+
 def two_process_scaling() -> float:
     """The machine's own 1 -> 2 core scaling: the same compiled loop alone in one process,
     then in two processes at once (no threads, no shared state): the ceiling for any batch."""
@@ -87,7 +103,7 @@ def two_process_scaling() -> float:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--batch", type=int, default=64)
+    parser.add_argument("--batch", type=int, default=256)
     args = parser.parse_args()
 
     loop = closed_loop()
@@ -171,15 +187,11 @@ def main() -> None:
     batch = [Scenario(duration=20.0, dt=engine["dt"], faults=(FAULT,),
                       initial_state=tuple(rng.normal(0.0, 0.01, 6)), method="dop853",
                       output_dt=0.02) for _ in range(args.batch)]
-    # the VM's two cores are noisy: alternate 1 and 2 workers and take medians
-    rounds = {1: [], 2: []}
-    for _ in range(5):
-        for workers in (1, 2):
-            start = time.perf_counter()
-            sim.run_batch(batch, workers=workers)
-            rounds[workers].append(args.batch / (time.perf_counter() - start))
-    throughput = {w: statistics.median(v) for w, v in rounds.items()}
-    ratios = [b / a for a, b in zip(rounds[1], rounds[2], strict=True)]
+    throughput, ratios = batch_scaling(sim, batch)
+    # the same batch with RK4 (about twice the work per run) for the scaling's dependence on it
+    rk4_batch = [replace(s, dt=engine_rk4["dt"], method="rk4", output_dt=None,
+                         record_every=round(0.02 / engine_rk4["dt"])) for s in batch]
+    rk4_throughput, _ = batch_scaling(sim, rk4_batch)
 
     print(json.dumps({
         "scenario": "20 s, nonlinear HSV (winged-cone, Mach 15) + LQR + stuck 0.006 rad on "
@@ -207,6 +219,9 @@ def main() -> None:
         "throughput_2_cores": throughput[2],
         "scaling_1_to_2": throughput[2] / throughput[1],
         "scaling_1_to_2_rounds": ratios,
+        "rk4_batch_throughput_1_core": rk4_throughput[1],
+        "rk4_batch_throughput_2_cores": rk4_throughput[2],
+        "rk4_batch_scaling_1_to_2": rk4_throughput[2] / rk4_throughput[1],
         "scaling_ceiling_two_processes": two_process_scaling(),
         "cpu_count": os.cpu_count(),
     }, indent=2))
