@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import itertools
 import math
 import os
 import threading
@@ -64,10 +65,24 @@ class BatchRunner:
             except Exception as exc:  # a failing run is data, not a crash of the batch
                 return self.failed(scenario, exc)
 
-        if workers == 1:
+        if workers == 1 or len(scenarios) < 2:
             return [safe(s) for s in scenarios]
+        # each thread loops, taking the next scenario from a shared counter (atomic under
+        # the GIL): no per-run task, future or wake-up, which hold the GIL about as long as
+        # a short run's own Python does and cost a tenth of the 2-core scaling
+        results: list = [None] * len(scenarios)
+        counter = itertools.count()
+
+        def lane() -> None:
+            for i in counter:
+                if i >= len(scenarios):
+                    return
+                results[i] = safe(scenarios[i])
+
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            return list(pool.map(safe, scenarios))
+            for future in [pool.submit(lane) for _ in range(min(workers, len(scenarios)))]:
+                future.result()
+        return results
 
     def failed(self, scenario: Scenario, exc: BaseException) -> SimulationResult:
         n = len(scenario.initial_state)
