@@ -152,10 +152,12 @@ class Simulator(BatchRunner):
             raise ValueError(f"with_model needs an HSVModel, got {type(model).__name__}")
         other = copy.copy(self)
         object.__setattr__(other, "model", model)
-        object.__setattr__(other, "_packed", {**self._packed, "plant_static": (
-            (_kernel_array(model.params),) + self._packed["plant_static"][1:])})
-        if model.flight_table is not self.model.flight_table:
-            object.__setattr__(other, "_packed", other._pack())
+        if model.flight_table is self.model.flight_table:  # only the parameters differ
+            packed = {**self._packed, "plant_static": (
+                (_kernel_array(model.params),) + self._packed["plant_static"][1:])}
+        else:
+            packed = other._pack()
+        object.__setattr__(other, "_packed", packed)
         return other
 
     # ------------------------------------------------------------------ packing

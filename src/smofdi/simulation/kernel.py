@@ -1,4 +1,5 @@
-"""The compiled inner loop: fixed-step RK4 of plant + LQR + faults + uncertainty + observers.
+"""The compiled inner loops: fixed-step RK4 or DOP853 (with dense output) of plant + LQR +
+faults + uncertainty + observers.
 
 One call integrates one run on a given time grid and writes the recorded signals into
 preallocated arrays. Nothing here validates input; :mod:`smofdi.simulation.engine` does.
