@@ -112,7 +112,7 @@ def test_sigkilled_campaign_resumes_to_the_same_rows(tmp_path, reference):
         if len(list((out / "chunks").glob("chunk-*.parquet"))) >= 2 if (out / "chunks").exists() \
                 else False:
             break
-        time.sleep(0.05)
+        time.sleep(0.005)  # a chunk of two 8 s runs takes ~30 ms: poll well inside it
     process.send_signal(signal.SIGKILL)
     process.wait(timeout=30)
     stored = len(list((out / "chunks").glob("chunk-*.parquet")))
@@ -175,7 +175,7 @@ def test_dask_campaign_equals_the_local_one_and_survives_a_lost_worker(tmp_path,
 
     def kill_one_worker():
         while len(list((out / "chunks").glob("chunk-*.parquet"))) < 1:
-            time.sleep(0.05)
+            time.sleep(0.005)
         workers[0].send_signal(signal.SIGKILL)
 
     killer = threading.Thread(target=kill_one_worker, daemon=True)
