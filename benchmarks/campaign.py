@@ -19,7 +19,7 @@ import time
 from dataclasses import replace
 
 from smofdi.campaigns import load_campaign, run_campaign
-from smofdi.campaigns.runner import _context, prepare
+from smofdi.campaigns.context import context, prepare
 
 
 def timed_campaign(config, runs, **kwargs) -> float:
@@ -41,7 +41,7 @@ def main() -> None:
     start = time.perf_counter()
     prepare(config)  # observers designed, threshold calibrated: paid once per campaign
     prepare_s = time.perf_counter() - start
-    _context(config)
+    context(config)
     results = {"campaign": "paper (stuck + PLOE on every actuator, dispersions)",
                "prepare_s": prepare_s, "runs_measured": args.runs}
     # the VM's two cores are noisy: warm up both pools, alternate 1 and 2 workers, take medians
@@ -72,7 +72,7 @@ def main() -> None:
         import subprocess
         import sys
 
-        from smofdi._config import shipped_path
+        from smofdi.datafiles import shipped_path
 
         with tempfile.TemporaryDirectory() as out:
             source = shipped_path("campaigns", "paper").read_text()

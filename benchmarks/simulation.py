@@ -24,8 +24,8 @@ import control
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from smofdi.closed_loop import closed_loop
 from smofdi.faults import Stuck
-from smofdi.pipeline import closed_loop
 from smofdi.simulation import Scenario
 
 TARGET = 1e-6
@@ -48,7 +48,7 @@ def cold_compile_seconds() -> float:
     import sys
     import tempfile
 
-    code = ("import time; from smofdi.pipeline import closed_loop; "
+    code = ("import time; from smofdi.closed_loop import closed_loop; "
             "from smofdi.simulation import Scenario; s = closed_loop().simulator(); "
             "t = time.perf_counter(); s.run(Scenario(duration=0.1, dt=0.01)); "
             "print(time.perf_counter() - t)")
@@ -80,7 +80,7 @@ def two_process_scaling() -> float:
     import subprocess
     import sys
 
-    code = ("import sys, time; from smofdi.pipeline import closed_loop; "
+    code = ("import sys, time; from smofdi.closed_loop import closed_loop; "
             "from smofdi.simulation import Scenario; s = closed_loop().simulator(); "
             "r = Scenario(duration=400.0, dt=0.02, record_every=1000); s.run(r); "
             "print('ready', flush=True); sys.stdin.readline(); t = time.perf_counter(); "

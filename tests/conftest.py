@@ -26,7 +26,7 @@ def rng():
 
 @pytest.fixture(scope="session")
 def loop():
-    from smofdi.pipeline import closed_loop
+    from smofdi.closed_loop import closed_loop
 
     return closed_loop()
 

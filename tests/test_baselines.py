@@ -1,12 +1,13 @@
 """Baseline observers (Luenberger, Kalman, UIO) and the comparison with the SMO."""
 
 import numpy as np
+import pandas as pd
 import pytest
 import scipy.linalg
 
 from smofdi.campaigns import campaign_from_dict
 from smofdi.campaigns.compare import compare, comparison_table
-from smofdi.observers.baselines import kalman, luenberger, unknown_input_observer
+from smofdi.design.baselines import kalman, luenberger, unknown_input_observer
 from smofdi.simulation import LinearLoop, Scenario, Uncertainty
 
 
@@ -60,21 +61,30 @@ def test_comparison_table_is_computed_from_the_runs(loop, tmp_path):
     frame = compare(config, tmp_path / "cmp", runs=10, workers=2)
     assert set(frame.observer) == {"smo", "luenberger", "kalman", "uio"}
     assert len(frame) == 40
-    table = comparison_table(frame)
-    smo = table.set_index("observer").loc["smo"]
-    assert smo.detection_probability == pytest.approx(
-        frame[(frame.observer == "smo") & (frame.kind != "none")].detected.mean())
+    table = comparison_table(frame).set_index("observer")
+    for name, rows in frame.groupby("observer"):  # every figure recomputed from the rows
+        faulty = rows[rows.kind != "none"]
+        assert table.loc[name, "detection_probability"] == pytest.approx(
+            float((faulty.detected & ~faulty.false_alarm).mean()))
+        assert table.loc[name, "false_alarm_rate"] == pytest.approx(
+            float(rows.false_alarm.mean()))
+        delays = faulty.delay.dropna()
+        if len(delays):
+            assert table.loc[name, "delay_median"] == pytest.approx(float(delays.median()))
+        else:
+            assert np.isnan(table.loc[name, "delay_median"])
+    assert table.loc["smo", "detection_probability"] > 0  # the SMO does detect these faults
     for name in ("comparison.csv", "comparison.json", "report.html", "detection_stuck.png"):
         assert (tmp_path / "cmp" / name).is_file()
-    # a different gain for a baseline changes its row, and only its row
+    # a slower Luenberger observer changes its own row, and only its row
     lin = loop.linear
     slow = luenberger(lin.A, lin.B, lin.C, poles=-np.linspace(0.05, 0.3, 6))
-    other = compare(config, None, runs=10, workers=2, baselines={"luenberger": slow})
-    before = table.set_index("observer")
-    after = comparison_table(other).set_index("observer")
-    assert not np.isclose(before.loc["luenberger", "delay_median"],
-                          after.loc["luenberger", "delay_median"], equal_nan=True) or \
-        before.loc["luenberger", "detection_probability"] != \
-        after.loc["luenberger", "detection_probability"]
-    assert before.loc["smo", "detection_probability"] == after.loc["smo",
-                                                                  "detection_probability"]
+    other = comparison_table(compare(config, None, runs=10, workers=2,
+                                     baselines={"luenberger": slow})).set_index("observer")
+    pd.testing.assert_frame_equal(other.drop(index="luenberger"), table.drop(index="luenberger"))
+    before, after = table.loc["luenberger"], other.loc["luenberger"]
+    assert not before.equals(after)
+    # poles ten times slower detect later, or not at all
+    assert (np.isnan(after.delay_median) or np.isnan(before.delay_median)
+            or after.delay_median > before.delay_median
+            or after.detection_probability < before.detection_probability)

@@ -99,8 +99,21 @@ def test_campaign_rows_and_summary(reference):
     assert set(frame.status) <= {"completed", "diverged"}
     summary = summarise_campaign(frame)
     assert summary["runs"] == 12 and summary["failed"] == 0
-    stuck = frame[(frame.kind == "stuck") & frame.detected]
-    assert (stuck.delay < 0.1).all()
+    stuck = frame[frame.kind == "stuck"]
+    assert len(stuck) >= 2  # the draws of this seed hold stuck faults: the checks below bite
+    assert stuck.detected.all() and not stuck.false_alarm.any()
+    assert ((stuck.delay >= 0) & (stuck.delay < 0.1)).all()
+    for _, row in stuck.iterrows():  # isolated to the faulty surface (3 and 4 as a pair)
+        assert str(row.actuator) in row.candidates.split(","), (row.actuator, row.candidates)
+    clean = frame[frame.kind == "none"]
+    assert len(clean) >= 1 and not clean.detected.any()
+    # the summary's figures are the rows' own
+    ok = frame[frame.status == "completed"]
+    faulty = ok[ok.kind != "none"]
+    assert summary["detection_probability"] == pytest.approx(
+        float((faulty.detected & ~faulty.false_alarm).mean()))
+    assert summary["false_alarm_rate"] == pytest.approx(float(ok.false_alarm.mean()))
+    assert summary["delay"]["median"] == pytest.approx(float(faulty.delay.dropna().median()))
 
 
 def test_sigkilled_campaign_resumes_to_the_same_rows(tmp_path, reference):
@@ -192,7 +205,7 @@ def expected_folder(path):
 
 
 def test_failed_runs_are_recorded_not_fatal(reference):
-    from smofdi.campaigns.runner import _one
+    from smofdi.campaigns.execution import run_one
 
     path, _ = reference
     config = load_campaign(path)
@@ -200,6 +213,6 @@ def test_failed_runs_are_recorded_not_fatal(reference):
 
     spec = draw_run(config, 0)
     spec["x0_0"] = float("nan")  # an invalid initial state: the run fails, the row stays
-    row = _one(config, Threshold(1.0, 0.01), spec)
+    row = run_one(config, Threshold(1.0, 0.01), spec)
     assert row["status"] == "failed" and "initial_state" in row["message"]
     assert np.isnan(row["x0_0"])

@@ -14,10 +14,10 @@ from smofdi.detection import (
     run_metrics,
     summarise,
 )
+from smofdi.detection.calibration import calibrated_scheme, random_initial_state
 from smofdi.detection.residuals import low_pass
 from smofdi.faults import PLOE, Stuck
 from smofdi.simulation import Scenario
-from smofdi.study import calibrated_scheme, random_initial_state
 
 X0 = (0.01, -0.01, 0.01, 0.005, 0.005, 0.005)
 

@@ -279,11 +279,15 @@ def test_trim_fails_clearly_when_no_equilibrium_exists():
         model.trim()
 
 
-def test_trim_spec_rejects_bad_names():
+def test_trim_spec_rejects_bad_names(model):
     with pytest.raises(ValueError, match="unknown state 'alfa'"):
-        TrimSpec(free_states=("alfa",))
+        model.trim(TrimSpec(free_states=("alfa",)))
+    with pytest.raises(ValueError, match="unknown input 'delta_5'"):
+        model.trim(TrimSpec(free_inputs=("delta_5",)))
     with pytest.raises(ValueError, match="both free and fixed"):
         TrimSpec(fixed={"alpha": 0.05})
+    with pytest.raises(ValueError, match="both free and fixed"):
+        model.trim(TrimSpec(fixed={"delta_1": 0.0}))  # every input is free by default
 
 
 # ---------------------------------------------------------------- linearisation
@@ -311,9 +315,39 @@ def test_linear_model_defaults_and_statespace(linear):
         linear.A[0, 0] = 1.0  # frozen
 
 
-def test_winged_cone_linearisation_is_pitch_and_directionally_unstable(linear):
-    # section 5.2: mz_alpha > 0 and Cn_beta < 0 at Mach 15
-    assert np.max(np.linalg.eigvals(linear.A).real) > 0.5
+LONGITUDINAL, LATERAL = [2, 3], [0, 1, 4, 5]  # (omega_z, alpha) and (omega_x, omega_y, beta, gamma_v)
+
+
+def modes(A):
+    """Eigenvalues of the longitudinal and lateral blocks, after checking that the two
+    decouple at a symmetric trim (beta = 0): then they are the eigenvalues of A."""
+    for rows, cols in ((LONGITUDINAL, LATERAL), (LATERAL, LONGITUDINAL)):
+        assert np.max(np.abs(A[np.ix_(rows, cols)])) <= 1e-12 * np.max(np.abs(A))
+    lon = np.linalg.eigvals(A[np.ix_(LONGITUDINAL, LONGITUDINAL)])
+    lat = np.linalg.eigvals(A[np.ix_(LATERAL, LATERAL)])
+    np.testing.assert_allclose(np.sort_complex(np.concatenate([lon, lat])),
+                               np.sort_complex(np.linalg.eigvals(A)), atol=1e-10)
+    return lon, lat
+
+
+def test_winged_cone_is_pitch_unstable_at_the_reference_point():
+    # section 5.2: mz_alpha > 0 (pitch-unstable) and Cn_beta < 0 (directionally unstable)
+    model = reference_model()
+    linear = model.linearize()
+    lon, lat = modes(linear.A)
+    assert linear.A[2, 3] > 0  # d(omega_z dot)/d(alpha) = q S L mz_alpha / Jzz
+    assert np.max(lon.real) > 0.3 and np.all(np.abs(lon.imag) < 1e-12)  # a real pitch divergence
+    assert linear.A[1, 4] > 0  # d(omega_y dot)/d(beta) = q S L my_beta / Jyy, my_beta = -Cn_beta
+    assert np.max(lat.real) > 0.5  # the directional divergence
+
+
+def test_at_the_default_cruise_the_pitch_mode_is_stable_and_the_lateral_one_is_not(linear):
+    # USSA76 air is thinner than the exponential model's: the trim alpha is 3.06 deg, where the
+    # winged-cone's mz(alpha) has turned over (mz_alpha < 0); the directional divergence stays
+    lon, lat = modes(linear.A)
+    assert linear.A[2, 3] < 0
+    assert np.max(lon.real) < 0 and np.all(np.abs(lon.imag) > 0.3)  # a damped pitch oscillation
+    assert linear.A[1, 4] > 0 and np.max(lat.real) > 0.5
 
 
 def test_with_vehicle_equals_a_fresh_build(model, rng):

@@ -56,25 +56,54 @@ def paper_output(tmp_path_factory):
 
 
 def test_paper_writes_every_figure_report_and_audit(paper_output):
+    import matplotlib.image
+
     out, done = paper_output
-    assert "[ 6/6]" in done.stderr  # the progress display
+    assert "6/6" in done.stderr  # the progress bar reached its end
     for folder in (out, out / "paper-linear"):
         for name in FIGURES:
-            path = folder / f"{name}.png"
-            assert path.is_file() and path.stat().st_size > 20_000, path
+            image = matplotlib.image.imread(folder / f"{name}.png")  # a readable PNG
+            assert image.shape[0] >= 300 and image.shape[1] >= 600, name
+            assert np.std(image[..., :3]) > 0.05, f"{folder / name} is blank"
     text = (out / "report.md").read_text()
     for heading in ("## 1. Model", "## 2. Trim", "## 3. LQR", "## 4. Sliding mode observers",
                     "## 5. Detection results", "## 7. Audit"):
         assert heading in text
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == 2 * len(FIGURES)
+    # the audit written is the one computed from the printed matrices, entry by entry
     audit = json.loads((out / "audit.json").read_text())
-    assert len(audit) >= 15
+    computed = audit_published(load_linear_system("paper-linear"))
+    assert [e["claim"] for e in audit[:len(computed)]] == [e["claim"] for e in computed]
+    assert [e["holds"] for e in audit[:len(computed)]] == [e["holds"] for e in computed]
     for e in audit:
         assert set(e) == {"claim", "published", "computed", "holds", "note"}
         assert isinstance(e["holds"], bool)
+        assert e["claim"] in text  # and each verdict is in the report
+
+
+def test_paper_results_hold_for_every_case(paper_output):
+    out, _ = paper_output
     results = json.loads((out / "results.json").read_text())
     assert set(results) == {"own", "paper-linear"}
-    stuck = results["own"]["stuck_1"]
-    assert stuck["detected"] and stuck["isolated_actuator"] == 1
-    assert results["own"]["no_fault"]["false_alarm"] is False
+    own = results["own"]
+    assert own["no_fault"]["detected"] is False and own["no_fault"]["status"] == "completed"
+    for i in (1, 2, 3, 4):
+        case = own[f"stuck_{i}"]
+        assert case["detected"] and 0.0 <= case["delay"] <= 0.1, (i, case["delay"])
+        assert case["false_alarm"] is False
+        if i <= 2:
+            assert case["isolated_actuator"] == i
+        else:  # the two half-rudders have one column of B: isolated to the pair
+            assert sorted(case["isolation"]["candidates"]) == [3, 4]
+        assert case["fault_kind"] == "stuck"
+        assert abs(case["estimate"]["offset"] - 0.006) < 0.002
+    for loss, lam in ((80, 0.2), (60, 0.4)):  # large PLOE detected without excitation
+        case = own[f"ploe_{loss}"]
+        assert case["detected"] and case["isolated_actuator"] == 2
+        assert abs(case["estimate"]["lambda"] - lam) < 0.05
+    for loss in (20, 40, 60, 80):  # with the sines manoeuvre every loss is detected
+        case = own[f"ploe_{loss}_sines"]
+        assert case["detected"] and case["isolated_actuator"] == 2, loss
+    # the printed linear model: stuck input 3 makes it diverge (the paper's finding)
+    assert results["paper-linear"]["stuck_3"]["status"] == "diverged"

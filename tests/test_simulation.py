@@ -18,7 +18,7 @@ from smofdi.faults import (
     Stuck,
     parse_fault,
 )
-from smofdi.simulation import Scenario, Simulator, Status, Uncertainty
+from smofdi.simulation import Maneuver, Scenario, Simulator, Status, Uncertainty
 
 PERTURBED = (0.01, -0.01, 0.01, 0.01, 0.005, 0.005)
 
@@ -141,7 +141,7 @@ def test_fault_free_closed_loop_converges_to_trim(simulator):
 
 
 def simulator_poles(simulator):
-    from smofdi.pipeline import closed_loop
+    from smofdi.closed_loop import closed_loop
 
     return closed_loop().lqr.poles
 
@@ -192,7 +192,7 @@ def test_dop853_dense_output_agrees_with_the_reference_at_eighth_order(simulator
 
 
 def test_dop853_with_an_observer_and_noise_agrees_with_the_reference(loop):
-    from smofdi.observers.baselines import luenberger
+    from smofdi.design.baselines import luenberger
 
     observer = luenberger(loop.linear.A, loop.linear.B, loop.linear.C)
     simulator = loop.simulator(observers=(observer,))
@@ -314,7 +314,7 @@ def test_simulator_rejects_a_wrong_gain_shape(loop):
 def test_with_model_equals_a_simulator_built_for_the_dispersed_plant(loop):
     from dataclasses import replace
 
-    from smofdi.observers.baselines import luenberger
+    from smofdi.design.baselines import luenberger
 
     observer = luenberger(loop.linear.A, loop.linear.B, loop.linear.C)
     nominal = loop.simulator(observers=(observer,))
@@ -329,3 +329,123 @@ def test_with_model_equals_a_simulator_built_for_the_dispersed_plant(loop):
     assert np.max(np.abs(fast.x - nominal.run(scenario).x)) > 1e-9  # the mass matters
     with pytest.raises(ValueError, match="with_model needs an HSVModel"):
         nominal.with_model("winged-cone")
+
+
+# ---------------------------------------------------------------- tableaus as data
+@pytest.mark.parametrize("name", ["rk4", "dop853"])
+def test_tableaus_meet_their_order_conditions(name):
+    from smofdi.simulation.tableaus import TABLEAUS
+
+    t = TABLEAUS[name]
+    s = t.stages
+    A, b, c = t.A[:s, :s], t.b[:s], t.c[:s]
+    np.testing.assert_allclose(t.A.sum(axis=1), t.c, atol=1e-14)  # row sums are the nodes
+    assert np.all(np.triu(t.A) == 0.0)  # explicit
+    # the conditions up to order 4 (Butcher): sum b = 1, b c = 1/2, b c^2 = 1/3, b A c = 1/6,
+    # b c^3 = 1/4, b (c A c) = 1/8, b A c^2 = 1/12, b A A c = 1/24
+    for value, expected in ((b.sum(), 1.0), (b @ c, 1 / 2), (b @ c**2, 1 / 3), (b @ A @ c, 1 / 6),
+                            (b @ c**3, 1 / 4), (b @ (c * (A @ c)), 1 / 8),
+                            (b @ A @ c**2, 1 / 12), (b @ A @ A @ c, 1 / 24)):
+        assert value == pytest.approx(expected, abs=1e-14)
+    if t.fsal:  # the first-same-as-last stage is f(t + h, y1)
+        np.testing.assert_allclose(t.A[s, :s], b, atol=1e-15)
+        assert t.c[s] == 1.0
+
+
+def test_dop853_dense_output_equals_scipys_interpolant():
+    from scipy.integrate._ivp import dop853_coefficients as coefficients
+    from scipy.integrate._ivp.rk import Dop853DenseOutput
+
+    from smofdi.simulation.tableaus import DOP853
+
+    rng = np.random.default_rng(5)
+    K, h, y0 = rng.normal(size=(16, 3)), 0.3, rng.normal(size=3)
+    y1 = y0 + h * K[:12].T @ coefficients.B
+    F = np.empty((7, 3))
+    F[0], F[1] = y1 - y0, h * K[0] - (y1 - y0)
+    F[2] = 2 * (y1 - y0) - h * (K[12] + K[0])
+    F[3:] = h * coefficients.D @ K
+    theirs = Dop853DenseOutput(0.0, h, y0, F)
+    for theta in (0.0, 0.13, 0.5, 0.77, 1.0):
+        ours = y0 + h * K.T @ (DOP853.P @ theta ** np.arange(1, 8))
+        np.testing.assert_allclose(ours, theirs(theta * h), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(DOP853.P.sum(axis=1), DOP853.b, atol=1e-12)  # theta = 1: y1
+
+
+def test_every_tableau_has_a_method_record():
+    from smofdi.simulation.core import METHOD_RECORDS
+    from smofdi.simulation.tableaus import TABLEAUS
+
+    assert set(METHOD_RECORDS) == set(TABLEAUS)
+
+
+# ---------------------------------------------------------------- linear plants, any size
+def linear_plant(n=3, m=1, p=2, seed=3):
+    """A random stable closed loop of any size, and its exact solution."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(n, n)) - 3.0 * np.eye(n)
+    B, C = rng.normal(size=(n, m)), rng.normal(size=(p, n))
+    K = 0.1 * rng.normal(size=(m, n))
+    return A, B, C, K
+
+
+@pytest.mark.parametrize("method, sampling", [("rk4", {"record_every": 5}),
+                                               ("dop853", {"output_dt": 0.037})])
+def test_linear_loop_of_any_size_follows_the_matrix_exponential(method, sampling):
+    from smofdi.simulation import LinearLoop
+
+    A, B, C, K = linear_plant(n=3, m=1, p=2)
+    loop = LinearLoop(A, B, C, np.zeros((3, 0)), K)
+    x0 = (0.3, -0.2, 0.1)
+    scenario = Scenario(duration=4.0, dt=0.01 if method == "rk4" else 0.1, initial_state=x0,
+                        uncertainty=Uncertainty.none(0), method=method, **sampling)
+    result = loop.run(scenario)
+    expected_t = (np.arange(0, 401, 5) * 0.01 if method == "rk4"
+                  else np.append(np.arange(0, 109) * 0.037, 4.0))
+    np.testing.assert_allclose(result.t, expected_t, atol=1e-12)
+    exact = np.array([scipy.linalg.expm((A - B @ K) * t) @ x0 for t in result.t])
+    assert np.max(np.abs(result.x - exact)) < (1e-8 if method == "rk4" else 1e-9)
+    np.testing.assert_allclose(result.u_c, -result.x @ K.T, atol=1e-15)
+    np.testing.assert_allclose(result.y, result.x @ C.T, atol=1e-15)
+
+
+def test_linear_loop_agrees_with_its_reference_under_faults_and_a_manoeuvre():
+    from smofdi.design.baselines import luenberger
+    from smofdi.simulation import LinearLoop, ManeuverComponent
+
+    A, B, C, K = linear_plant(n=4, m=2, p=3, seed=8)
+    D = np.array([[0.0], [0.5], [0.0], [0.1]])
+    observer = luenberger(A, B, C, poles=[-2.0, -3.0, -4.0, -5.0])
+    loop = LinearLoop(A, B, C, D, K, observers=(observer,), state_names=("a", "b", "c", "d"))
+    maneuver = Maneuver("test", (ManeuverComponent("sine", "b", 0.05, frequency=0.4),
+                                 ManeuverComponent("doublet", "c", 0.02, start=1.0, width=0.5)))
+    scenario = Scenario(duration=6.0, dt=0.01, initial_state=(0.1, 0.0, -0.1, 0.05),
+                        faults=(Stuck(2, 2.0, 4.0, value=0.03), PLOE(1, 3.0, 6.0, effectiveness=0.4)),
+                        uncertainty=Uncertainty((0.2,), (2.0,), (0.3,)), maneuver=maneuver)
+    fast = loop.run(scenario)
+    reference = loop.run_reference(scenario, rtol=1e-11, atol=1e-13)
+    span = np.ptp(reference.x, axis=0)
+    assert np.max(np.abs(fast.x - reference.x) / span) < 1e-7
+    np.testing.assert_allclose(fast.observers["luenberger"].xhat,
+                               reference.observers["luenberger"].xhat, atol=1e-8)
+    assert fast.u[np.searchsorted(fast.t, 3.0), 1] == pytest.approx(0.03)
+
+
+def test_a_scenario_the_plant_cannot_run_is_refused(loop):
+    from smofdi.simulation import LinearLoop, ManeuverComponent
+
+    A, B, C, K = linear_plant(n=3, m=1, p=2)
+    small = LinearLoop(A, B, C, np.zeros((3, 1)), K)
+    with pytest.raises(ValueError, match="initial_state has 6 entries, the plant has 3 states"):
+        small.run(Scenario(duration=1.0, initial_state=(0.0,) * 6))
+    with pytest.raises(ValueError, match="fault on actuator 2, but the plant has 1 inputs"):
+        small.run(Scenario(duration=1.0, faults=(Stuck(2, 0.1, 0.5, value=0.1),)))
+    with pytest.raises(ValueError, match="manoeuvre state 'alpha' unknown"):
+        small.run(Scenario(duration=1.0, maneuver="sines"))
+    with pytest.raises(ValueError, match="noise_std needs 2 entries"):
+        small.run(Scenario(duration=1.0, noise_std=(1e-3,) * 4))
+    with pytest.raises(ValueError, match="uncertainty has 2 channels but D has 1"):
+        small.run(Scenario(duration=1.0, uncertainty=Uncertainty((0.1, 0.1), (1, 1), (0, 0))))
+    custom = Maneuver("custom", (ManeuverComponent("sine", "x9", 0.1),))
+    with pytest.raises(ValueError, match="manoeuvre state 'x9' unknown"):
+        loop.simulator().run(Scenario(duration=1.0, maneuver=custom))

@@ -9,7 +9,6 @@ import pytest
 
 from smofdi import design_smo, simulate_linear
 from smofdi.design.conditions import rosenbrock_zeros
-from smofdi.design.lmi import phi_matrix
 from smofdi.errors import ConditionError
 from smofdi.models.linear_system import load_linear_system
 
@@ -36,34 +35,61 @@ def assert_same_roots(actual, expected, atol):
 def assert_structure(design):
     n, p = design.A.shape[0], design.C.shape[0]
     k = n - p
-    T1 = design.T1
+    T1 = design.canonical.T1
     np.testing.assert_allclose(design.C @ np.linalg.inv(T1), np.hstack([np.zeros((p, k)),
                                                                          np.eye(p)]), atol=1e-12)
     E_bar = T1 @ design.E
     np.testing.assert_allclose(E_bar[:k], 0.0, atol=1e-10 * max(1, np.abs(E_bar).max()))
-    np.testing.assert_allclose(T1 @ design.G, np.vstack([-design.L0, np.eye(p)]), atol=1e-9)
-    np.testing.assert_allclose(design.A_bar, T1 @ design.A @ np.linalg.inv(T1), atol=1e-9)
-    np.testing.assert_allclose(design.L0 @ E_bar[k:], 0.0, atol=1e-8)  # fault kept out of e1
+    L0, lv = design.lmi.L0, design.lmi.lv
+    np.testing.assert_allclose(T1 @ design.G, np.vstack([-L0, np.eye(p)]), atol=1e-9)
+    np.testing.assert_allclose(design.canonical.A_bar, T1 @ design.A @ np.linalg.inv(T1),
+                               atol=1e-9)
+    np.testing.assert_allclose(L0 @ E_bar[k:], 0.0, atol=1e-8)  # fault kept out of e1
     poles = np.linalg.eigvals(design.A - design.L @ design.C)
     assert np.max(poles.real) < 0
-    expected = np.concatenate([design.sliding_poles, np.linalg.eigvals(design.lv)])
+    expected = np.concatenate([design.sliding_poles, np.linalg.eigvals(lv)])
     assert_same_roots(poles, expected, atol=1e-6)
 
 
 def assert_lmi_holds(design):
-    k = design.A.shape[0] - design.C.shape[0]
-    residual = np.zeros((design.A.shape[0], 0)) if design.unknown_input.uncertainty else design.D
-    Dr = design.T1 @ residual
-    A11, A21 = design.A_bar[:k, :k], design.A_bar[k:, :k]
-    Phi = phi_matrix(design.P1, design.P2, design.L0, design.lv, A11, A21, Dr[:k], Dr[k:],
-                     design.gamma * (1 + 1e-9))
-    assert np.max(np.linalg.eigvalsh(Phi)) <= -design.lmi_margin * (1 - 1e-6)
-    assert np.min(np.linalg.eigvalsh(design.P2)) >= design.lmi_margin * (1 - 1e-6)
-    if k:
-        assert np.min(np.linalg.eigvalsh(design.P1)) >= design.lmi_margin * (1 - 1e-6)
-    S = design.P2 @ design.lv + design.lv.T @ design.P2  # eq. (14)
+    """LMI (13)-(14) and the pole region, rebuilt here from their definitions (not with the
+    design's own helpers): the bounded-real form of (13) in the coordinates of T1 with the
+    solved P1, P2, L0, l_v and gamma, then the disk and decay-rate LMIs of the sliding
+    motion, all at the margin the design reports."""
+    lmi = design.lmi
+    n, p = design.A.shape[0], design.C.shape[0]
+    k = n - p
+    T1 = design.canonical.T1
+    A_bar = T1 @ design.A @ np.linalg.inv(T1)  # from A itself, not the stored A_bar
+    A11, A21 = A_bar[:k, :k], A_bar[k:, :k]
+    residual = np.zeros((n, 0)) if design.unknown_input.uncertainty else design.D
+    D1, D2 = (T1 @ residual)[:k], (T1 @ residual)[k:]
+    h = D1.shape[1]
+    P1, P2, L0, lv = lmi.P1, lmi.P2, lmi.L0, lmi.lv
+    Ac = A11 + L0 @ A21  # the sliding motion
+    blocks = [[P1 @ Ac + Ac.T @ P1 + np.eye(k), A21.T @ P2, P1 @ (D1 + L0 @ D2)],
+              [P2 @ A21, P2 @ lv + lv.T @ P2, P2 @ D2],
+              [(D1 + L0 @ D2).T @ P1, D2.T @ P2, -(lmi.gamma * (1 + 1e-9)) ** 2 * np.eye(h)]]
+    Phi = np.block(blocks)
+    Phi = 0.5 * (Phi + Phi.T)
+    margin = lmi.margin * (1 - 1e-6)
+    assert lmi.margin > 0
+    assert np.max(np.linalg.eigvalsh(Phi)) <= -margin
+    assert np.min(np.linalg.eigvalsh(P2)) >= margin
+    S = P2 @ lv + lv.T @ P2  # eq. (14)
     assert np.max(np.linalg.eigvalsh(S)) < 0
-    assert design.lmi_margin > 0
+    if k:
+        assert np.min(np.linalg.eigvalsh(P1)) >= margin
+        scale = np.max(np.linalg.eigvalsh(P1))
+        r, d = lmi.pole_radius, lmi.decay_rate
+        disk = np.block([[-r * P1, P1 @ Ac], [Ac.T @ P1, -r * P1]])
+        assert np.max(np.linalg.eigvalsh(0.5 * (disk + disk.T))) <= 1e-7 * r * scale
+        decay = P1 @ Ac + Ac.T @ P1 + 2 * d * P1
+        assert np.max(np.linalg.eigvalsh(0.5 * (decay + decay.T))) <= 1e-7 * max(d, 1) * scale
+        # what the region means: every sliding pole in |s| <= r, left of -d
+        poles = np.linalg.eigvals(Ac)
+        assert np.all(np.abs(poles) <= r * (1 + 1e-6)) and np.all(poles.real <= -d + 1e-6)
+        assert_same_roots(design.sliding_poles, poles, atol=1e-9)
 
 
 def test_edwards_spurgeon_example_6_2_2():
@@ -106,16 +132,17 @@ def test_square_systems_slide_on_their_invariant_zeros(seed):
 def test_robust_design_with_uncertainty_is_feasible_and_reports_gamma():
     D = np.array([[0.0], [0.0], [0.5]])
     design = design_smo(CP_A, CP_E, CP_C, D)
-    assert design.gamma > 0
+    assert design.lmi.gamma > 0
     assert_lmi_holds(design)
     with_eta_unknown = design_smo(CP_A, CP_E, CP_C, D, unknown_input="uncertainty")
-    assert with_eta_unknown.gamma == 0.0
+    assert with_eta_unknown.lmi.gamma == 0.0
 
 
 def test_rho_follows_eq_24():
     design = design_smo(ES_A, ES_B, ES_C, bounds={"tau": 0.2, "Theta": 0.1, "rho0": 0.05})
     k = 1
-    A21, E2 = design.A_bar[k:, :k], (design.T1 @ design.E)[k:]
+    T1 = design.canonical.T1
+    A21, E2 = (T1 @ ES_A @ np.linalg.inv(T1))[k:, :k], (T1 @ design.E)[k:]
     expected = np.linalg.norm(A21, 2) * 0.1 + np.linalg.norm(E2, 2) * 0.2 + 0.05
     assert design.rho == pytest.approx(expected, rel=1e-12)
     assert design_smo(ES_A, ES_B, ES_C, rho=3.0).rho == 3.0
@@ -245,9 +272,18 @@ def test_design_cli_prints_every_attribute(tmp_path):
                    "--json")
     assert done.returncode == 0, done.stderr
     payload = json.loads(done.stdout)
-    for key in ("T1", "A_bar", "B_bar", "C_bar", "D_bar", "L0", "lv", "P1", "P2", "T2", "L", "G",
-                "rho", "sigma", "sliding_poles", "error_poles", "invariant_zeros"):
+    for key in ("T2", "L", "G", "W", "rho", "sigma", "sliding_poles", "error_poles",
+                "invariant_zeros", "max_step"):
         assert key in payload
+    assert set(payload["canonical"]) >= {"T1", "A_bar", "B_bar", "C_bar", "D_bar", "E_bar"}
+    assert set(payload["lmi"]) >= {"P1", "P2", "L0", "lv", "gamma", "margin", "solver"}
+    # the printed gains are the design's: L = (T2 T1)^-1 [A~12; A~22 - lv] recomputed here
+    system = load_linear_system("paper-linear")
+    T1, L0 = np.array(payload["canonical"]["T1"]), np.array(payload["lmi"]["L0"])
+    np.testing.assert_allclose(T1 @ np.array(payload["G"]), np.vstack([-L0, np.eye(4)]),
+                               atol=1e-9)
+    poles = np.linalg.eigvals(system.A - np.array(payload["L"]) @ system.C)
+    assert np.max(poles.real) < 0
     assert isinstance(payload["sliding_poles"][0], list)  # complex as [re, im]
     path = tmp_path / "es.toml"
     path.write_text("A = [[0.0, 1.0], [-2.0, 0.0]]\nB = [[0.0], [1.0]]\nC = [[1.0, 1.0]]\n")

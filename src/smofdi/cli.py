@@ -30,6 +30,10 @@ def command(name: str):
     return register
 
 
+#: the one default seed of every command that draws random numbers
+DEFAULT_SEED = 2022
+
+
 def _finite_float(text: str) -> float:
     try:
         value = float(text)
@@ -38,6 +42,32 @@ def _finite_float(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
     return value
+
+
+def _positive_float(text: str) -> float:
+    value = _finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _integer(minimum: int):
+    """An argparse type: an integer of at least ``minimum``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {value}")
+        return value
+
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
+def _seed(text: str) -> int:
+    return _integer(0)(text)
 
 
 def _add_model_options(parser: argparse.ArgumentParser) -> None:
@@ -73,7 +103,7 @@ def _matrix(title: str, M: np.ndarray) -> str:
 
 def _emit(args: argparse.Namespace, payload: dict, text: str) -> None:
     if args.json:
-        print(json.dumps(payload))
+        print(json.dumps(payload, default=float))
     else:
         print(text)
 
@@ -137,6 +167,12 @@ deflection in rad (stuck, unless --absolute-stuck), the remaining effectiveness 
 Example: --fault stuck:3:0.006:5:10 --fault ploe:2:0.2:5:10"""
 
 
+def _add_output_options(parser: argparse.ArgumentParser, quiet: bool = False) -> None:
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    if quiet:
+        parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="smofdi",
@@ -145,29 +181,30 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     trim_parser = sub.add_parser("trim", help="equilibrium of the nonlinear model")
     _add_model_options(trim_parser)
-    trim_parser.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_output_options(trim_parser)
     lin_parser = sub.add_parser("linearize", help="A, B, C, D at the trim point (eq. 4)")
     _add_model_options(lin_parser)
-    lin_parser.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_output_options(lin_parser)
     sim_parser = sub.add_parser("simulate", help="closed-loop run with faults",
                                 description="Simulate the nonlinear HSV with LQR and faults.",
                                 epilog=SIMULATE_HELP,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_model_options(sim_parser)
     _add_simulation_options(sim_parser)
-    sim_parser.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_output_options(sim_parser)
     sim_parser.add_argument("--plot", metavar="FILE", help="write a PNG of states and inputs")
     paper_parser = sub.add_parser(
         "paper", help="reproduce the paper's Section 4 into a folder",
         description="Run the study on the own nonlinear model and the printed linear model; "
                     "write figures, report.md, report.html, audit.json, results.json.")
     paper_parser.add_argument("--out", default="smofdi-paper", help="folder (./smofdi-paper)")
-    paper_parser.add_argument("--duration", type=_finite_float, default=20.0,
-                              help="seconds per run (20)")
-    paper_parser.add_argument("--calibration-runs", type=int, default=40,
+    paper_parser.add_argument("--duration", type=_positive_float, default=20.0,
+                              help="seconds per run, more than 10 (20)")
+    paper_parser.add_argument("--calibration-runs", type=_integer(2), default=40,
                               help="fault-free runs per threshold calibration (40)")
-    paper_parser.add_argument("--seed", type=int, default=2022)
-    paper_parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    paper_parser.add_argument("--seed", type=_seed, default=DEFAULT_SEED,
+                              help=f"seed of the calibration draws ({DEFAULT_SEED})")
+    _add_output_options(paper_parser, quiet=True)
     campaign_parser = sub.add_parser(
         "campaign", help="Monte Carlo fault campaign (local threads or a Dask cluster)",
         description="Run a campaign file; results go to OUT/chunks/*.parquet as they finish, "
@@ -177,12 +214,13 @@ def build_parser() -> argparse.ArgumentParser:
                                                      "(instead of local --workers)")
     campaign_parser.add_argument("--resume", action="store_true",
                                  help="continue an interrupted campaign in OUT")
-    campaign_parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_output_options(campaign_parser, quiet=True)
     compare_parser = sub.add_parser(
         "compare", help="the SMO against Luenberger, Kalman and unknown-input observers",
         description="Fly a campaign's draws with every observer in the loop and compare "
                     "detection probability, false alarms, delay, isolation and estimation.")
     _add_campaign_source(compare_parser)
+    _add_output_options(compare_parser, quiet=True)
     design_parser = sub.add_parser(
         "design", help="sliding mode observer design (Section 3)",
         description="Design the sliding mode observer: conditions, T1, LMIs (13)-(14), gains.")
@@ -191,11 +229,12 @@ def build_parser() -> argparse.ArgumentParser:
                                     "printed Section 4 model) or a TOML file with A, B, C[, D]")
     design_parser.add_argument("--unknown-input", default="actuators",
                                help="actuators | actuators:1,2 | uncertainty | a '+' combination")
-    design_parser.add_argument("--sigma", type=_finite_float, default=0.001,
+    design_parser.add_argument("--sigma", type=_positive_float, default=0.001,
                                help="boundary layer of eq. (11)")
-    design_parser.add_argument("--rho", type=_finite_float, help="switching gain (default eq. 24)")
+    design_parser.add_argument("--rho", type=_positive_float,
+                               help="switching gain (default eq. 24)")
     design_parser.add_argument("--solver", choices=("CLARABEL", "SCS"))
-    design_parser.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_output_options(design_parser)
     return parser
 
 
@@ -218,12 +257,11 @@ def _paper(args: argparse.Namespace) -> int:
 
     if args.duration <= 10.0:
         raise ValueError("--duration must exceed 10 s: the faults act over 5-10 s")
-    if args.calibration_runs < 2:
-        raise ValueError("--calibration-runs must be at least 2")
     written = reproduce(args.out, duration=args.duration, calibration_runs=args.calibration_runs,
                         seed=args.seed, quiet=args.quiet)
-    print(f"wrote {written['report']} (and report.html, audit.json, results.json, "
-          f"{sum(len(v) for v in written['figures'].values())} figures) in {written['folder']}")
+    figures = sum(len(v) for v in written["figures"].values())
+    _emit(args, written, f"wrote {written['report']} (and report.html, audit.json, "
+                         f"results.json, {figures} figures) in {written['folder']}")
     return 0
 
 
@@ -232,8 +270,9 @@ def _add_campaign_source(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("file", nargs="?", help="campaign TOML file")
     parser.add_argument("--example", help="a shipped campaign instead of FILE: paper, benchmark")
     parser.add_argument("--out", required=True, help="output folder")
-    parser.add_argument("--runs", type=int, help="cap the number of runs")
-    parser.add_argument("--workers", type=int, help="local worker threads (default: all cores)")
+    parser.add_argument("--runs", type=_integer(1), help="cap the number of runs")
+    parser.add_argument("--workers", type=_integer(1),
+                        help="local worker threads (default: all cores)")
 
 
 def _campaign_config(args: argparse.Namespace):
@@ -242,10 +281,6 @@ def _campaign_config(args: argparse.Namespace):
 
     if bool(args.file) == bool(args.example):
         raise ValueError("give a campaign FILE or --example NAME (one of them)")
-    if args.runs is not None and args.runs < 1:
-        raise ValueError("--runs must be at least 1")
-    if args.workers is not None and args.workers < 1:
-        raise ValueError("--workers must be at least 1")
     return load_campaign(args.file or args.example)
 
 
@@ -264,9 +299,11 @@ def _campaign(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 130
     summary = write_summary(frame, args.out)
-    print(json.dumps({k: summary[k] for k in ("runs", "completed", "diverged", "failed",
-                                              "false_alarm_rate", "detection_probability",
-                                              "isolation_accuracy")}, default=float))
+    head = {k: summary[k] for k in ("runs", "completed", "diverged", "failed",
+                                    "false_alarm_rate", "detection_probability",
+                                    "isolation_accuracy")}
+    rows = [["figure", "value"]] + [[k, "-" if v is None else f"{v:.4g}"] for k, v in head.items()]
+    _emit(args, head, _table(f"campaign {config.name!r} in {args.out}", rows))
     return 0
 
 
@@ -275,8 +312,12 @@ def _compare(args: argparse.Namespace) -> int:
     from .campaigns.compare import compare, comparison_table
 
     config = _campaign_config(args)
-    frame = compare(config, args.out, runs=args.runs, workers=args.workers)
-    print(comparison_table(frame).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    frame = compare(config, args.out, runs=args.runs, workers=args.workers,
+                    progress=not args.quiet)
+    table = comparison_table(frame)
+    payload = {"runs": int(frame.run.nunique()), "observers": json.loads(
+        table.to_json(orient="records"))}
+    _emit(args, payload, table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     return 0
 
 
@@ -290,10 +331,10 @@ def _design(args: argparse.Namespace) -> int:
     payload = {"system": name, **design.to_dict()}
     text = "\n\n".join([
         f"sliding mode observer for {name!r}, unknown input: {design.unknown_input.describe()}",
-        _matrix("T1 =", design.T1), _matrix("L0 =", design.L0), _matrix("L =", design.L),
-        _matrix("G =", design.G),
-        f"rho = {design.rho:.4g}, sigma = {design.sigma:.4g}, gamma = {design.gamma:.4g}, "
-        f"LMI margin = {design.lmi_margin:.3g} ({design.solver})",
+        _matrix("T1 =", design.canonical.T1), _matrix("L0 =", design.lmi.L0),
+        _matrix("L =", design.L), _matrix("G =", design.G),
+        f"rho = {design.rho:.4g}, sigma = {design.sigma:.4g}, gamma = {design.lmi.gamma:.4g}, "
+        f"LMI margin = {design.lmi.margin:.3g} ({design.lmi.solver})",
         "sliding poles: " + np.array2string(design.sliding_poles, precision=4),
         "error poles: " + np.array2string(design.error_poles, precision=4),
         "invariant zeros: " + np.array2string(design.invariant_zeros, precision=4),
@@ -305,12 +346,13 @@ def _design(args: argparse.Namespace) -> int:
 
 def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("simulation")
-    group.add_argument("--duration", type=_finite_float, default=20.0, help="seconds (20)")
-    group.add_argument("--dt", type=_finite_float, default=0.005, help="largest step, s (0.005)")
+    group.add_argument("--duration", type=_positive_float, default=20.0, help="seconds (20)")
+    group.add_argument("--dt", type=_positive_float, default=0.005,
+                       help="largest step, s (0.005)")
     group.add_argument("--method", choices=("rk4", "dop853"), default="rk4",
                        help="integrator: classical RK4 (default) or DOP853, order 8 with dense "
                             "output (the observers' step rule still bounds the step)")
-    group.add_argument("--output-dt", type=_finite_float, default=None, metavar="S",
+    group.add_argument("--output-dt", type=_positive_float, default=None, metavar="S",
                        help="with --method dop853: record every S seconds by dense output")
     group.add_argument("--fault", type=_fault, action="append", default=[], metavar="SPEC",
                        help="a fault, KIND:ACTUATOR:VALUE:START:END (repeatable)")
@@ -322,9 +364,10 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
                        help="drop the paper's eta = 0.01 sin t")
     group.add_argument("--maneuver", default="none", choices=("none", "doublet", "sines"),
                        help="attitude commands tracked by the LQR loop (excitation for PLOE)")
-    group.add_argument("--calibration-runs", type=int, default=40,
+    group.add_argument("--calibration-runs", type=_integer(1), default=40,
                        help="fault-free runs that calibrate the detection threshold (40)")
-    group.add_argument("--seed", type=int, default=0, help="seed of the calibration draws")
+    group.add_argument("--seed", type=_seed, default=DEFAULT_SEED,
+                       help=f"seed of the calibration draws ({DEFAULT_SEED})")
 
 
 def _scenario_from_args(args: argparse.Namespace):
@@ -347,13 +390,10 @@ def _scenario_from_args(args: argparse.Namespace):
 
 @command("simulate")
 def _simulate(args: argparse.Namespace) -> int:
-    from .study import calibrated_scheme
+    from .closed_loop import closed_loop
+    from .detection.calibration import calibrated_scheme
 
-    if args.calibration_runs < 1:
-        raise ValueError("--calibration-runs must be at least 1")
     scenario = _scenario_from_args(args)
-    from .pipeline import closed_loop
-
     loop = closed_loop(model_from_args(args))
     scheme, simulator = calibrated_scheme(loop, runs=args.calibration_runs,
                                           rng=np.random.default_rng(args.seed),

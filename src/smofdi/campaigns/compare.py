@@ -14,38 +14,21 @@ import io
 import json
 import os
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from tqdm import tqdm
 
-from ..detection.scheme import ResidualDetector, build_scheme
+from ..closed_loop import closed_loop
+from ..detection.calibration import calibrate, calibration_scenarios
+from ..detection.scheme import build_detectors
 from ..models.hsv import HSVModel
-from ..observers.baselines import kalman, luenberger, unknown_input_observer
-from ..pipeline import closed_loop
-from ..simulation import Scenario, Uncertainty
-from ..study import random_initial_state
 from .config import CampaignConfig
-from .runner import _scenario, _simulator, draw_run
+from .context import nominal_uncertainty
+from .draws import draw_run, scenario_for, simulator_for
 
-__all__ = ["build_detectors", "compare", "comparison_table"]
-
-
-def build_detectors(loop, sigma: float = 1e-3, baselines: dict | None = None) -> dict:
-    """``{name: detector}``: the SMO scheme and the three baselines (override any of the
-    baselines by passing ``baselines={"luenberger": observer, ...}``)."""
-    lin = loop.linear
-    scheme = build_scheme(lin, sigma=sigma)
-    observers = {"luenberger": luenberger(lin.A, lin.B, lin.C),
-                 "kalman": kalman(lin.A, lin.B, lin.C, lin.D),
-                 "uio": unknown_input_observer(lin.A, lin.B, lin.C, lin.D)}
-    observers.update(baselines or {})
-    detectors = {"smo": scheme}
-    for name, observer in observers.items():
-        detectors[name] = ResidualDetector(replace(observer, name=name,
-                                                   form=replace(observer.form, name=name)))
-    return detectors
+__all__ = ["compare", "comparison_table"]
 
 
 def _all_observers(detectors) -> list:
@@ -56,28 +39,26 @@ def _all_observers(detectors) -> list:
 
 
 def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int | None = None,
-            workers: int | None = None, baselines: dict | None = None) -> pd.DataFrame:
+            workers: int | None = None, baselines: dict | None = None,
+            progress: bool = False) -> pd.DataFrame:
     """Run the campaign's first ``runs`` draws through every detector; one row per
     (run, detector). Writes ``comparison.csv``, ``comparison.json`` and ``report.html`` when
     ``out`` is given."""
-    model = HSVModel.build(config.vehicle, config.aero)
-    loop = closed_loop(model)
-    detectors = build_detectors(loop, config.sigma, baselines)
+    loop = closed_loop(HSVModel.build(config.vehicle, config.aero))
+    detectors = build_detectors(loop.linear, config.sigma, baselines)
     nominal = loop.simulator(observers=_all_observers(detectors))
-    rng = np.random.default_rng([config.seed, 2**32])
-    eta = Uncertainty((float(np.mean(config.eta_amplitude)),), (1.0,), (0.0,))
-    calibration = nominal.run_batch([
-        Scenario(duration=config.duration, dt=config.dt, initial_state=random_initial_state(rng),
-                 uncertainty=eta, maneuver=config.maneuver)
-        for _ in range(config.calibration_runs)], workers=workers)
-    detectors = {name: d.calibrate(calibration, config.false_alarm_rate, config.margin)
-                 for name, d in detectors.items()}
+    scenarios = calibration_scenarios(
+        config.calibration_runs, np.random.default_rng([config.seed, 2**32]),
+        duration=config.duration, dt=config.dt, maneuver=config.maneuver,
+        uncertainty=nominal_uncertainty(config))
+    detectors = calibrate(detectors, nominal, scenarios, false_alarm_rate=config.false_alarm_rate,
+                          margin=config.margin, workers=workers)
     total = min(config.runs, runs) if runs else config.runs
 
     def one(run: int) -> list[dict]:
         spec = draw_run(config, run)
-        scenario = _scenario(config, spec)
-        result = _simulator(config, spec, loop, nominal).run(scenario)
+        scenario = scenario_for(config, spec)
+        result = simulator_for(spec, nominal).run(scenario)
         rows = []
         for name, detector in detectors.items():
             diagnosis = detector.diagnose(result)
@@ -89,8 +70,14 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
                          "estimate_error": m.estimate_error})
         return rows
 
-    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-        frame = pd.DataFrame([row for rows in pool.map(one, range(total)) for row in rows])
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool, \
+            tqdm(total=total, unit="run", disable=not progress, desc="compare",
+                 dynamic_ncols=True) as bar:
+        rows = []
+        for run_rows in pool.map(one, range(total)):
+            rows.extend(run_rows)
+            bar.update(1)
+        frame = pd.DataFrame(rows)
     if out is not None:
         _write(frame, Path(out))
     return frame

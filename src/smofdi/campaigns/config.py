@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from .._config import check_keys, read_toml, require_number
+from ..datafiles import check_keys, read_toml, require_number
+from ..detection.calibration import INITIAL_SPREAD
 from ..errors import ConfigError
 
 __all__ = ["CampaignConfig", "load_campaign", "campaign_from_dict"]
@@ -51,7 +51,7 @@ class CampaignConfig:
     onset_range: bool = False
     fault_duration: float = 5.0
     fault_free_fraction: float = 0.2
-    initial_state_std: tuple[float, ...] = (0.01, 0.01, 0.01, 0.005, 0.005, 0.005)
+    initial_state_std: tuple[float, ...] = INITIAL_SPREAD
     eta_amplitude: tuple[float, float] = (0.01, 0.01)
     noise_std: tuple[float, ...] | None = None
     mass_scale: tuple[float, float] = (1.0, 1.0)
@@ -92,14 +92,11 @@ def _integer(value, where, minimum=1):
     return value
 
 
-def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
-    """Validate a parsed campaign file."""
-    check_keys(data, source, {"campaign", "faults"}, {"model", "detector", "dispersion"})
-    c = data["campaign"]
+def _campaign_table(c: dict, source: str) -> dict:
     check_keys(c, f"{source} [campaign]", {"name", "seed", "runs"},
                {"duration", "dt", "maneuver", "chunk_size"})
     kw: dict = {"name": str(c["name"]), "seed": _integer(c["seed"], "[campaign] seed", 0),
-                "runs": _integer(c["runs"], "[campaign] runs"), "source": source}
+                "runs": _integer(c["runs"], "[campaign] runs")}
     for key in ("duration", "dt"):
         if key in c:
             kw[key] = require_number(c[key], f"[campaign] {key}", positive=True)
@@ -112,12 +109,18 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
         kw["maneuver"] = c["maneuver"]
     if "chunk_size" in c:
         kw["chunk_size"] = _integer(c["chunk_size"], "[campaign] chunk_size")
-    model = data.get("model", {})
+    return kw
+
+
+def _model_table(model: dict, source: str) -> dict:
     check_keys(model, f"{source} [model]", set(), {"aero", "vehicle"})
-    kw.update({k: str(v) for k, v in model.items()})
-    det = data.get("detector", {})
+    return {k: str(v) for k, v in model.items()}
+
+
+def _detector_table(det: dict, source: str) -> dict:
     check_keys(det, f"{source} [detector]", set(),
                {"calibration_runs", "false_alarm_rate", "margin", "sigma"})
+    kw: dict = {}
     if "calibration_runs" in det:
         kw["calibration_runs"] = _integer(det["calibration_runs"], "[detector] calibration_runs", 2)
     if "false_alarm_rate" in det:
@@ -128,7 +131,10 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
     for key in ("margin", "sigma"):
         if key in det:
             kw[key] = require_number(det[key], f"[detector] {key}", positive=True)
-    f = data["faults"]
+    return kw
+
+
+def _faults_table(f: dict, source: str, duration: float) -> dict:
     check_keys(f, f"{source} [faults]", {"kinds", "actuators"},
                {"stuck_values", "ploe_effectiveness", "bias_values", "onset", "onset_range",
                 "fault_duration", "fault_free_fraction"})
@@ -136,7 +142,7 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
     if not isinstance(kinds, list) or not kinds or any(k not in _KINDS for k in kinds):
         raise ConfigError(f"[faults] kinds: expected a list drawn from {list(_KINDS)}, got "
                           f"{kinds!r}")
-    kw["kinds"] = tuple(kinds)
+    kw: dict = {"kinds": tuple(kinds)}
     actuators = f["actuators"]
     if not isinstance(actuators, list) or not actuators or any(
             isinstance(a, bool) or not isinstance(a, int) or not 1 <= a <= 4 for a in actuators):
@@ -168,12 +174,15 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
         if not 0 <= value <= 1:
             raise ConfigError("[faults] fault_free_fraction must lie in [0, 1]")
         kw["fault_free_fraction"] = value
-    duration = kw.get("duration", 20.0)
     if max(kw.get("onset", (5.0,))) >= duration:
         raise ConfigError(f"[faults] onset must be before the end of the run ({duration} s)")
-    d = data.get("dispersion", {})
+    return kw
+
+
+def _dispersion_table(d: dict, source: str) -> dict:
     check_keys(d, f"{source} [dispersion]", set(),
                {"initial_state_std", "eta_amplitude", "noise_std", "mass_scale"})
+    kw: dict = {}
     if "initial_state_std" in d:
         kw["initial_state_std"] = _numbers(d["initial_state_std"], "[dispersion] initial_state_std",
                                            size=6, nonnegative=True)
@@ -187,9 +196,18 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
         if low <= 0:
             raise ConfigError("[dispersion] mass_scale must be positive")
         kw["mass_scale"] = (low, high)
-    if not math.isfinite(kw.get("fault_duration", 5.0)):
-        raise ConfigError("[faults] fault_duration must be finite")
-    return CampaignConfig(**kw)
+    return kw
+
+
+def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
+    """Validate a parsed campaign file, table by table."""
+    check_keys(data, source, {"campaign", "faults"}, {"model", "detector", "dispersion"})
+    kw = _campaign_table(data["campaign"], source)
+    kw.update(_model_table(data.get("model", {}), source))
+    kw.update(_detector_table(data.get("detector", {}), source))
+    kw.update(_faults_table(data["faults"], source, kw.get("duration", 20.0)))
+    kw.update(_dispersion_table(data.get("dispersion", {}), source))
+    return CampaignConfig(**kw, source=source)
 
 
 def load_campaign(name_or_path: str | Path) -> CampaignConfig:

@@ -51,6 +51,7 @@ class LMISolution:
     gamma : float  L2 gain bound from eta to e1 (0 when no disturbance is left)
     margin : float  achieved ``min(-eig(Phi), eig(P1), eig(P2))``
     solver, status : str
+    eps, pole_radius, decay_rate : the strictness margin and the sliding-pole region asked for
     """
 
     P1: np.ndarray
@@ -61,6 +62,9 @@ class LMISolution:
     margin: float
     solver: str
     status: str
+    eps: float = 0.0
+    pole_radius: float = np.inf
+    decay_rate: float = 0.0
 
 
 def phi_matrix(P1, P2, L0, lv, A11, A21, D1, D2, gamma, output_weight: bool = True):
@@ -74,6 +78,21 @@ def phi_matrix(P1, P2, L0, lv, A11, A21, D1, D2, gamma, output_weight: bool = Tr
     Phi23 = P2 @ D2
     Phi33 = -gamma**2 * np.eye(h)
     return np.block([[Phi11, Phi12, Phi13], [Phi12.T, Phi22, Phi23], [Phi13.T, Phi23.T, Phi33]])
+
+
+def _region_holds(P1, Ac, radius: float, decay: float) -> bool:
+    """Re-check of the pole-region LMIs at the solution (Chilali & Gahinet): the disk
+    ``[-r P1, P1 Ac; Ac' P1, -r P1] <= 0`` and the decay rate ``P1 Ac + Ac' P1 + 2 d P1 <= 0``,
+    to the solver's accuracy relative to ``P1``."""
+    scale = np.max(np.linalg.eigvalsh(P1))
+    disk = np.block([[-radius * P1, P1 @ Ac], [Ac.T @ P1, -radius * P1]])
+    if np.max(np.linalg.eigvalsh(0.5 * (disk + disk.T))) > 1e-7 * radius * scale:
+        return False
+    if decay > 0:
+        S = P1 @ Ac + Ac.T @ P1 + 2.0 * decay * P1
+        if np.max(np.linalg.eigvalsh(0.5 * (S + S.T))) > 1e-7 * max(decay, 1.0) * scale:
+            return False
+    return True
 
 
 def _solve_once(a, A11, A21, D1, D2, N_E, eps, solver, radius, decay):
@@ -167,13 +186,9 @@ def solve_sliding_lmi(A11, A21, D1, D2, N_E, *, solver: str | None = None, eps: 
             margins = [-np.max(np.linalg.eigvalsh(Phi)), np.min(np.linalg.eigvalsh(P2))]
             if k:
                 margins.append(np.min(np.linalg.eigvalsh(P1)))
-            if k:
-                Ac = A11 + L0 @ A21
-                disk = np.block([[-pole_radius * P1, P1 @ Ac], [Ac.T @ P1, -pole_radius * P1]])
-                if np.max(np.linalg.eigvalsh(0.5 * (disk + disk.T))) > 1e-7 * pole_radius * \
-                        np.max(np.linalg.eigvalsh(P1)):
-                    statuses.append(f"a={a:g}: {name} pole-region re-check failed")
-                    continue
+            if k and not _region_holds(P1, A11 + L0 @ A21, pole_radius, decay_rate):
+                statuses.append(f"a={a:g}: {name} pole-region re-check failed")
+                continue
             margin = float(min(margins))
             if margin <= 0:
                 statuses.append(f"a={a:g}: {name} optimal but the re-check failed "
@@ -181,6 +196,7 @@ def solve_sliding_lmi(A11, A21, D1, D2, N_E, *, solver: str | None = None, eps: 
                 continue
             for array in (P1, P2, L0, lv):
                 array.setflags(write=False)
-            return LMISolution(P1, P2, L0, lv, gamma, margin, name, status)
+            return LMISolution(P1, P2, L0, lv, gamma, margin, name, status, eps, pole_radius,
+                               decay_rate)
     raise LMIError("the sliding-motion LMI (13)-(14) is infeasible or unsolved: "
                    + "; ".join(statuses[-4:]))

@@ -8,8 +8,9 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from .._validation import as_matrix
 from ..errors import DesignError
+from ..models.linear_system import system_matrices
+from ..validation import as_matrix
 
 __all__ = ["LQRDesign", "design_lqr", "default_weights", "check_stabilisable"]
 
@@ -60,12 +61,12 @@ def check_stabilisable(A: np.ndarray, B: np.ndarray, tol: float = 1e-9) -> None:
                 )
 
 
-def design_lqr(A, B, Q=None, R=None) -> LQRDesign:
+def design_lqr(A, B=None, Q=None, R=None) -> LQRDesign:
     """LQR gain by ``control.lqr`` for the linearised plant.
 
     Parameters
     ----------
-    A : (n, n) array_like
+    A : (n, n) array_like, or a ``control.StateSpace`` (its inputs other than ``eta*``)
     B : (n, m) array_like
     Q : (n, n) array_like, optional  state weight (default :func:`default_weights`)
     R : (m, m) array_like, optional  input weight
@@ -76,12 +77,14 @@ def design_lqr(A, B, Q=None, R=None) -> LQRDesign:
         When ``(A, B)`` is not stabilisable or the weights are not symmetric
         (``Q >= 0``, ``R > 0``).
     """
-    A = as_matrix("A", A)
-    n = A.shape[0]
-    if A.shape != (n, n):
-        raise DesignError(f"A must be square, got shape {A.shape}")
-    B = as_matrix("B", B, (n, None))
-    m = B.shape[1]
+    try:
+        if isinstance(A, control.StateSpace):
+            A, B, _, _ = system_matrices(A)
+        else:
+            A, B, _, _ = system_matrices(A, B, np.zeros((0, np.shape(A)[0])))
+    except ValueError as exc:
+        raise DesignError(str(exc)) from None
+    n, m = B.shape
     Q0, R0 = default_weights(n, m)
     Q = Q0 if Q is None else as_matrix("Q", Q, (n, n))
     R = R0 if R is None else as_matrix("R", R, (m, m))

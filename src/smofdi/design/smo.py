@@ -22,15 +22,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._validation import as_matrix
 from ..errors import ConditionError, DesignError
-from ..observers.base import ObserverForm
+from ..models.linear_system import system_matrices
+from ..observers.form import ObserverForm, step_limit
 from .canonical import CanonicalForm, canonical_form
-from .conditions import check_detectable, check_ranks, rank, unobservable_modes
+from .conditions import check_detectable, check_ranks, unobservable_modes
 from .lmi import LMISolution, solve_sliding_lmi
 
-__all__ = ["SMODesign", "design_smo", "UnknownInput", "parse_unknown_input", "step_limit",
-           "DEFAULT_BOUNDS"]
+__all__ = ["SMODesign", "design_smo", "UnknownInput", "parse_unknown_input", "DEFAULT_BOUNDS",
+           "feasible_alternatives", "check_bounds"]
 
 #: Default bounds of eq. (24): tau >= ||g|| (fault), kappa >= ||eta|| (the paper's 0.01 sin t),
 #: Theta >= ||e1|| after the transient, rho0 the reaching margin.
@@ -104,21 +104,22 @@ def parse_unknown_input(spec, m: int) -> UnknownInput:
 
 @dataclass(frozen=True)
 class SMODesign:
-    """A sliding mode observer and its diagnostics (all matrices read-only).
+    """A sliding mode observer and its diagnostics (all matrices read-only), nested as
+    scipy's ``place_poles`` result: the gains at the top, the canonical form and the LMI
+    solution they come from in ``canonical`` and ``lmi``.
 
     Attributes
     ----------
-    A, B, C, D : the design model
+    A, B, C, D : the design model (``D`` the uncertainty distribution)
     unknown_input : UnknownInput  and ``E`` its matrix
-    T1, A_bar, B_bar, C_bar, D_bar, E_bar : canonical form (Section 3.1)
-    L0, lv, P1, P2 : LMI solution of (13)-(14)
+    canonical : CanonicalForm  ``T1`` and the matrices in its coordinates (Section 3.1)
+    lmi : LMISolution  ``P1, P2, L0, l_v``, ``gamma`` and the margin of (13)-(14)
     T2 : ``[I L0; 0 I]``
     L, G : observer gains of eq. (10)
     rho, sigma : switching gain (eq. (24) unless given) and boundary layer of eq. (11)
     W : reconstruction matrix, ``g_hat = W nu``
     sliding_poles : eig(A11 + L0 A21)   error_poles : eig(A - L C)
     invariant_zeros : zeros of (A, E, C)
-    gamma, lmi_margin, solver : LMI diagnostics
     bounds : the tau, kappa, Theta, rho0 used for rho
     """
 
@@ -128,16 +129,8 @@ class SMODesign:
     D: np.ndarray
     E: np.ndarray
     unknown_input: UnknownInput
-    T1: np.ndarray
-    A_bar: np.ndarray
-    B_bar: np.ndarray
-    C_bar: np.ndarray
-    D_bar: np.ndarray
-    E_bar: np.ndarray
-    L0: np.ndarray
-    lv: np.ndarray
-    P1: np.ndarray
-    P2: np.ndarray
+    canonical: CanonicalForm
+    lmi: LMISolution
     T2: np.ndarray
     L: np.ndarray
     G: np.ndarray
@@ -147,15 +140,18 @@ class SMODesign:
     sliding_poles: np.ndarray
     error_poles: np.ndarray
     invariant_zeros: np.ndarray
-    gamma: float
-    lmi_margin: float
-    solver: str
     bounds: dict = field(default_factory=dict)
     name: str = "smo"
 
     @property
+    def E2(self) -> np.ndarray:
+        """The bottom ``p`` rows of ``T1 E``."""
+        return self.canonical.E2
+
+    @property
     def P2_unit(self) -> np.ndarray:
-        return self.P2 / np.max(np.linalg.eigvalsh(self.P2))
+        P2 = self.lmi.P2
+        return P2 / np.max(np.linalg.eigvalsh(P2))
 
     def observer_form(self) -> ObserverForm:
         """Eq. (10) as the engine's generic observer (``z = x_hat``)."""
@@ -166,7 +162,7 @@ class SMODesign:
             W=self.W, name=self.name)
 
     def max_step(self) -> float:
-        """Largest RK4 step of the step rule, see :func:`step_limit`."""
+        """Largest RK4 step of the step rule, see :func:`smofdi.observers.step_limit`."""
         return step_limit(self.observer_form())
 
     def reconstruction_bound(self, fault_norm: float) -> float:
@@ -183,13 +179,11 @@ class SMODesign:
 
         Returns ``inf`` when ``rho <= nu_bar`` (the switching gain cannot hold the sliding).
         """
-        k = self.A.shape[0] - self.C.shape[0]
-        E2 = self.E_bar[k:]
-        nu_bar = 1.01 * np.linalg.norm(E2, 2) * fault_norm
+        nu_bar = 1.01 * np.linalg.norm(self.E2, 2) * fault_norm
         if self.rho <= nu_bar:
             return np.inf
         P = self.P2_unit
-        return float(np.linalg.norm(self.W, 2) * np.linalg.norm(self.lv, 2)
+        return float(np.linalg.norm(self.W, 2) * np.linalg.norm(self.lmi.lv, 2)
                      * np.linalg.norm(np.linalg.inv(P), 2) * self.sigma * nu_bar
                      / (self.rho - nu_bar))
 
@@ -203,54 +197,51 @@ class SMODesign:
                        name=self.name if name is None else name)
 
     def to_dict(self) -> dict:
-        """Every attribute as JSON-ready lists (complex numbers as ``[re, im]``)."""
+        """Every attribute as JSON-ready lists (complex numbers as ``[re, im]``), the canonical
+        form and the LMI solution nested."""
         def encode(value, complex_=False):
             if isinstance(value, np.ndarray):
                 if complex_ or np.iscomplexobj(value):
                     value = value.astype(complex)
                     return [[float(v.real), float(v.imag)] for v in value.ravel()]
                 return value.tolist()
+            if isinstance(value, np.floating):
+                return float(value)
             return value
 
-        keys = ("T1", "A_bar", "B_bar", "C_bar", "D_bar", "E_bar", "L0", "lv", "P1", "P2", "T2",
-                "L", "G", "W", "rho", "sigma", "sliding_poles", "error_poles", "invariant_zeros",
-                "gamma", "lmi_margin", "solver")
-        payload = {key: encode(getattr(self, key), key.endswith(("poles", "zeros")))
-                   for key in keys}
+        def table(obj, keys):
+            return {key: encode(getattr(obj, key), key.endswith(("poles", "zeros")))
+                    for key in keys}
+
+        payload = table(self, ("T2", "L", "G", "W", "rho", "sigma", "sliding_poles",
+                               "error_poles", "invariant_zeros"))
+        payload["canonical"] = table(self.canonical, ("T1", "A_bar", "B_bar", "C_bar", "D_bar",
+                                                      "E_bar"))
+        payload["lmi"] = table(self.lmi, ("P1", "P2", "L0", "lv", "gamma", "margin", "solver",
+                                          "eps", "pole_radius", "decay_rate"))
         payload["unknown_input"] = self.unknown_input.spec()
         payload["bounds"] = dict(self.bounds)
         payload["max_step"] = self.max_step()
         return payload
 
 
-def step_limit(form: ObserverForm) -> float:
-    """Step rule against chattering: ``dt <= 2 / |lambda|_max`` of the observer's linear part
-    inside the boundary layer, ``F - (rho/sigma) G_n P2 C`` (so ``dt`` scales with
-    ``sigma / rho``).
-
-    Inside the layer the injection is linear with gain ``rho / sigma``. RK4's amplification
-    factor ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24`` is positive for every real ``z`` but
-    exceeds 1 in modulus past ``z = -2.785``: a longer step makes the layer unstable, the
-    output error leaves it, and the saturated injection then switches from step to step
-    (numerical chattering) or the discrete loop settles on a spurious equilibrium with a wrong
-    reconstruction. ``|z| <= 2`` keeps every eigenvalue of the closed left half-plane inside
-    the stability region (``|R(z)| <= 0.75`` on the half-circle ``|z| = 2``) and, for the real
-    ones of a sliding mode observer, ``R(z)`` in ``[1/3, 1)``: a monotone, chatter-free decay.
-    Outside the layer the unit-vector injection has the smaller gain ``rho / ||P2 e_y||``.
-    """
-    stiffness = form.stiffness()
-    return 2.0 / stiffness if stiffness > 0 else np.inf
-
-
-def _check(A, C, E, what: str) -> CanonicalForm:
+def _check(A, B, C, D, E, what: str) -> CanonicalForm:
+    """Conditions 1 and 2 and detectability; then the canonical form."""
     check_ranks(C, E, what)
     check_detectable(A, C)
-    return canonical_form(A, np.zeros((A.shape[0], 0)), C, np.zeros((A.shape[0], 0)), E)
+    return canonical_form(A, B, C, D, E)
 
 
 def _zeros(form: CanonicalForm) -> np.ndarray:
     A11, _, A21, _ = form.blocks()
     return unobservable_modes(A11, form.N_E.T @ A21)
+
+
+def _unstable(zeros: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """The zeros outside the open left half-plane; a zero within rounding of the imaginary
+    axis (``|Re s| <= 1e-9 ||A||``) counts as on it, so not stable (Assumption 2)."""
+    tolerance = 1e-9 * max(1.0, float(np.linalg.norm(A, 2)))
+    return zeros[zeros.real >= -tolerance]
 
 
 def feasible_alternatives(A, B, C, D, limit: int = 4) -> list[str]:
@@ -262,28 +253,100 @@ def feasible_alternatives(A, B, C, D, limit: int = 4) -> list[str]:
                                           for unc in (True, False)]
     choices.sort(key=lambda u: -(len(u.actuators) + u.uncertainty))
     for choice in choices:
+        if choice.uncertainty and D.shape[1] == 0:
+            continue
         E = choice.matrix(B, D)
         try:
-            form = _check(A, C, E, choice.describe())
+            form = _check(A, B, C, D, E, choice.describe())
             zeros = _zeros(form)
         except ConditionError:
             continue
-        if np.all(zeros.real < 0):
+        if _unstable(zeros, A).size == 0:
             found.append(choice.spec())
         if len(found) >= limit:
             break
     return found
 
 
-def design_smo(A, B, C, D=None, *, unknown_input="actuators", rho: float | None = None,
-               sigma: float = 0.001, bounds: dict | None = None, solver: str | None = None,
-               lv_rate: float | None = None, eps: float = 1e-6, pole_radius: float = 20.0,
-               decay_rate: float | None = None, name: str = "smo") -> SMODesign:
+def check_bounds(bounds: dict | None) -> dict:
+    """The bounds of eq. (24), defaults filled in; each must be a finite number >= 0."""
+    used = {**DEFAULT_BOUNDS, **(bounds or {})}
+    unknown = sorted(set(used) - set(DEFAULT_BOUNDS))
+    if unknown:
+        raise DesignError(f"unknown bound(s) {unknown}; use {sorted(DEFAULT_BOUNDS)}")
+    for key, value in used.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) \
+                or not np.isfinite(value) or value < 0:
+            raise DesignError(f"bound {key} of eq. (24) must be a finite number >= 0, got "
+                              f"{value!r}")
+        used[key] = float(value)
+    return used
+
+
+def _conditions(A, B, C, D, choice: UnknownInput, default: bool):
+    """Conditions 1-3 for ``E`` of ``choice``: the canonical form and the invariant zeros.
+    A failure of the default choice lists the feasible alternatives."""
+    E = choice.matrix(B, D)
+    what = choice.describe()
+
+    def fail(error: ConditionError):
+        if default:
+            options = feasible_alternatives(A, B, C, D)
+            hint = (f" Feasible unknown-input choices: {', '.join(options)}." if options
+                    else " No subset of the actuators (with or without D) is feasible.")
+            raise ConditionError(error.condition, str(error) + hint) from None
+        raise error
+
+    try:
+        form = _check(A, B, C, D, E, what)
+    except ConditionError as error:
+        fail(error)
+    zeros = _zeros(form)
+    unstable = _unstable(zeros, A)
+    if unstable.size:
+        fail(ConditionError(
+            "minimum-phase", f"(A, E, C) with E = {what} has invariant zero(s) "
+            f"{np.array2string(unstable, precision=4)} outside the open left half-plane, so no "
+            f"sliding motion is stable (Assumption 2). Use fewer unknown inputs or more outputs"))
+    return E, form, zeros
+
+
+def _gains(form: CanonicalForm, lmi: LMISolution):
+    """``T2``, ``L`` and ``G`` of eq. (10) from ``L0`` and ``l_v`` (proof of Theorem 1):
+    ``L = (T2 T1)^-1 [A~12; A~22 - l_v]`` decouples ``e1`` from ``e2``, ``T1 G = [-L0; I]``."""
+    k, p = form.n - form.p, form.p
+    L0, lv = lmi.L0, lmi.lv
+    A11, A12, A21, A22 = form.blocks()
+    T2 = np.block([[np.eye(k), L0], [np.zeros((p, k)), np.eye(p)]])
+    At11 = A11 + L0 @ A21
+    At12 = -At11 @ L0 + A12 + L0 @ A22
+    At22 = -A21 @ L0 + A22
+    L = np.linalg.solve(T2 @ form.T1, np.vstack([At12, At22 - lv]))
+    G = np.linalg.solve(form.T1, np.vstack([-L0, np.eye(p)]))
+    return T2, L, G, np.linalg.eigvals(At11)
+
+
+def _switching_gain(form: CanonicalForm, D_residual: np.ndarray, bounds: dict) -> float:
+    """Eq. (24): ``rho >= ||A21|| Theta + ||E2|| tau + ||D2|| kappa + rho0``."""
+    _, _, A21, _ = form.blocks()
+    D2 = (form.T1 @ D_residual)[form.n - form.p:]
+    return float(np.linalg.norm(A21, 2) * bounds["Theta"] + np.linalg.norm(form.E2, 2)
+                 * bounds["tau"] + (np.linalg.norm(D2, 2) if D2.size else 0.0) * bounds["kappa"]
+                 + bounds["rho0"])
+
+
+def design_smo(A, B=None, C=None, D=None, *, unknown_input="actuators",
+               rho: float | None = None, sigma: float = 0.001, bounds: dict | None = None,
+               solver: str | None = None, lv_rate: float | None = None, eps: float = 1e-6,
+               pole_radius: float = 20.0, decay_rate: float | None = None, name: str = "smo",
+               uncertainty=None) -> SMODesign:
     """Design the sliding mode observer of Section 3 for ``(A, B, C, D)``.
 
     Parameters
     ----------
-    A : (n, n), B : (n, m), C : (p, n), D : (n, h) or None  (the uncertainty matrix of eq. (4))
+    A : (n, n), B : (n, m), C : (p, n), D : (n, h) or None  (the uncertainty matrix of eq. (4));
+        or a ``control.StateSpace`` as ``A`` whose inputs named ``eta*`` (or listed in
+        ``uncertainty``) are the uncertainty and whose feedthrough is zero
     unknown_input : spec  see :func:`parse_unknown_input`; default all actuators (the paper)
     rho : float, optional  switching gain; default the bound of eq. (24) from ``bounds``
     sigma : float  boundary layer of eq. (11)
@@ -304,84 +367,41 @@ def design_smo(A, B, C, D=None, *, unknown_input="actuators", rho: float | None 
     LMIError
         When the LMI synthesis fails.
     """
-    A = as_matrix("A", A)
-    n = A.shape[0]
-    if A.shape != (n, n):
-        raise DesignError(f"A must be square, got shape {A.shape}")
-    B = as_matrix("B", B, (n, None))
-    C = as_matrix("C", C, (None, n))
-    D = np.zeros((n, 0)) if D is None else as_matrix("D", D, (n, None))
+    # validate
+    try:
+        A, B, C, D = system_matrices(A, B, C, D, uncertainty=uncertainty)
+    except ValueError as exc:
+        raise DesignError(str(exc)) from None
     if not (np.isfinite(sigma) and sigma > 0):
         raise DesignError(f"sigma (boundary layer) must be positive, got {sigma}")
+    if rho is not None and not (np.isfinite(rho) and rho > 0):
+        raise DesignError(f"rho must be positive, got {rho}")
+    used = check_bounds(bounds)
     choice = parse_unknown_input(unknown_input, B.shape[1])
-    E = choice.matrix(B, D)
-    what = choice.describe()
+    if choice.uncertainty and D.shape[1] == 0:
+        raise DesignError("the unknown input names the uncertainty, but the system has no D")
+    # conditions
     default = isinstance(unknown_input, str) and unknown_input == "actuators"
-
-    def fail(error: ConditionError):
-        if default:
-            options = feasible_alternatives(A, B, C, D)
-            hint = (f" Feasible unknown-input choices: {', '.join(options)}." if options
-                    else " No subset of the actuators (with or without D) is feasible.")
-            raise ConditionError(error.condition, str(error) + hint) from None
-        raise error
-
-    try:
-        form = _check(A, C, E, what)
-    except ConditionError as error:
-        fail(error)
-    zeros = _zeros(form)
-    unstable = zeros[zeros.real >= 0]
-    if unstable.size:
-        fail(ConditionError(
-            "minimum-phase", f"(A, E, C) with E = {what} has invariant zero(s) "
-            f"{np.array2string(unstable, precision=4)} outside the open left half-plane, so no "
-            f"sliding motion is stable (Assumption 2). Use fewer unknown inputs or more outputs"))
-    # the disturbance the LMI must attenuate: D, unless it is itself an unknown input
-    residual = np.zeros((n, 0)) if choice.uncertainty else D
-    T1 = form.T1
-    D_bar_res = T1 @ residual
-    k = n - C.shape[0]
-    A11, A12, A21, A22 = form.blocks()
-    D1, D2 = D_bar_res[:k], D_bar_res[k:]
-    # decay of the sliding motion: 0.5 rad/s, or half the slowest fixed (invariant) zero's
-    if decay_rate is None:
+    E, form, zeros = _conditions(A, B, C, D, choice, default)
+    # LMI (13)-(14): the disturbance to attenuate is D, unless it is itself an unknown input
+    residual = np.zeros((A.shape[0], 0)) if choice.uncertainty else D
+    k = form.n - form.p
+    D1, D2 = np.split(form.T1 @ residual, [k])
+    A11, _, A21, _ = form.blocks()
+    if decay_rate is None:  # 0.5 rad/s, or half the slowest fixed (invariant) zero's
         decay = 0.5 if zeros.size == 0 else min(0.5, 0.5 * float(np.min(-zeros.real)))
     else:
         decay = float(decay_rate)
-    lmi: LMISolution = solve_sliding_lmi(A11, A21, D1, D2, form.N_E, solver=solver, eps=eps,
-                                         lv_rate=lv_rate, pole_radius=pole_radius,
-                                         decay_rate=decay)
-    L0, lv = lmi.L0, lmi.lv
-    p = C.shape[0]
-    # T2 = [I L0; 0 I] and the transformed blocks (proof of Theorem 1)
-    T2 = np.block([[np.eye(k), L0], [np.zeros((p, k)), np.eye(p)]])
-    At11 = A11 + L0 @ A21
-    At12 = -At11 @ L0 + A12 + L0 @ A22
-    At22 = -A21 @ L0 + A22
-    l = np.vstack([At12, At22 - lv])  # l1 = A~12 decouples e1 from e2; l2 = A~22 - l_v
-    L = np.linalg.solve(T2 @ T1, l)  # l = T2 T1 L
-    G = np.linalg.solve(T1, np.vstack([-L0, np.eye(p)]))  # T1 G = [-L0; I]
-    E2 = form.E2
-    W = np.linalg.pinv(E2)  # g_hat = E2^+ nu on the sliding surface
-    used = {**DEFAULT_BOUNDS, **(bounds or {})}
-    unknown_keys = set(used) - set(DEFAULT_BOUNDS)
-    if unknown_keys:
-        raise DesignError(f"unknown bound(s) {sorted(unknown_keys)}; use {sorted(DEFAULT_BOUNDS)}")
-    if rho is None:  # eq. (24)
-        rho = (np.linalg.norm(A21, 2) * used["Theta"] + np.linalg.norm(E2, 2) * used["tau"]
-               + (np.linalg.norm(D2, 2) if D2.size else 0.0) * used["kappa"] + used["rho0"])
-    elif not (np.isfinite(rho) and rho > 0):
-        raise DesignError(f"rho must be positive, got {rho}")
-    arrays = dict(T1=T1, A_bar=form.A_bar, B_bar=T1 @ B, C_bar=form.C_bar, D_bar=T1 @ D,
-                  E_bar=form.E_bar, T2=T2, L=L, G=G, W=W)
-    for array in list(arrays.values()) + [A, B, C, D, E]:
+    lmi = solve_sliding_lmi(A11, A21, D1, D2, form.N_E, solver=solver, eps=eps,
+                            lv_rate=lv_rate, pole_radius=pole_radius, decay_rate=decay)
+    # gains and the switching gain of eq. (24)
+    T2, L, G, sliding_poles = _gains(form, lmi)
+    W = np.linalg.pinv(form.E2)  # g_hat = E2^+ nu on the sliding surface
+    rho = _switching_gain(form, residual, used) if rho is None else float(rho)
+    for array in (A, B, C, D, E, T2, L, G, W, *(getattr(form, f) for f in (
+            "T1", "A_bar", "B_bar", "C_bar", "D_bar", "E_bar", "E2", "N_E"))):
         array.setflags(write=False)
-    return SMODesign(
-        A=A, B=B, C=C, D=D, E=E, unknown_input=choice, L0=L0, lv=lv, P1=lmi.P1, P2=lmi.P2,
-        rho=float(rho), sigma=float(sigma), sliding_poles=np.linalg.eigvals(At11),
-        error_poles=np.linalg.eigvals(A - L @ C), invariant_zeros=zeros, gamma=lmi.gamma,
-        lmi_margin=lmi.margin, solver=lmi.solver, bounds=used, name=name, **arrays)
-
-
-__all__ += ["feasible_alternatives", "rank"]
+    return SMODesign(A=A, B=B, C=C, D=D, E=E, unknown_input=choice, canonical=form, lmi=lmi,
+                     T2=T2, L=L, G=G, rho=rho, sigma=float(sigma), W=W,
+                     sliding_poles=sliding_poles, error_poles=np.linalg.eigvals(A - L @ C),
+                     invariant_zeros=zeros, bounds=used, name=name)

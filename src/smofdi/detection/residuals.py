@@ -19,11 +19,6 @@ def uncertainty_columns(design) -> np.ndarray:
     return np.arange(len(design.unknown_input.actuators), q)
 
 
-def _E2(design) -> np.ndarray:
-    k = design.A.shape[0] - design.C.shape[0]
-    return np.asarray(design.E_bar)[k:]
-
-
 def injection_residual(observer, design) -> np.ndarray:
     """``||nu - E2_eta g_hat_eta||``: the equivalent output injection less the part that the
     design attributes to the uncertainty ``eta`` (all of ``nu`` when ``eta`` is not an unknown
@@ -31,7 +26,7 @@ def injection_residual(observer, design) -> np.ndarray:
     columns = uncertainty_columns(design)
     nu = observer.nu
     if columns.size:
-        nu = nu - observer.fault_estimate[:, columns] @ _E2(design)[:, columns].T
+        nu = nu - observer.fault_estimate[:, columns] @ design.E2[:, columns].T
     return np.linalg.norm(nu, axis=1)
 
 
@@ -39,7 +34,7 @@ def unmatched_residual(observer, design) -> np.ndarray:
     """``||(I - E2 W) nu||``: the part of the injection outside the span of the design's
     unknown inputs. Small when the fault enters through the design's own columns, which is
     what isolation by a bank of observers reads."""
-    return np.linalg.norm(observer.nu - observer.fault_estimate @ _E2(design).T, axis=1)
+    return np.linalg.norm(observer.nu - observer.fault_estimate @ design.E2.T, axis=1)
 
 
 def output_residual(observer) -> np.ndarray:

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..design.baselines import kalman, luenberger, unknown_input_observer
 from ..design.smo import SMODesign, design_smo, feasible_alternatives
 from .decision import Alarm, Threshold, calibrate_threshold, command_activity, decide
 from .estimation import FaultEstimate, estimate_fault
@@ -22,7 +23,7 @@ from .metrics import RunMetrics, run_metrics
 from .residuals import evaluate, injection_residual, output_residual
 
 __all__ = ["DetectorSettings", "Diagnosis", "FDIScheme", "ResidualDetector", "build_scheme",
-           "DETECTOR_BOUNDS"]
+           "build_detectors", "DETECTOR_BOUNDS"]
 
 #: Bounds of eq. (24) for the HSV observers: faults (with the loop's reaction) up to 0.1 rad.
 DETECTOR_BOUNDS = {"tau": 0.1, "kappa": 0.01, "Theta": 0.01, "rho0": 0.01}
@@ -235,3 +236,20 @@ def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
             except ValueError:
                 continue
     return FDIScheme(detector, bank, settings or DetectorSettings())
+
+
+def build_detectors(linear, sigma: float = 1e-3, baselines: dict | None = None) -> dict:
+    """``{name: detector}`` for the linear design model ``linear``: the SMO scheme and the
+    three baselines of :mod:`smofdi.design.baselines` (override any of the baselines by
+    passing ``baselines={"luenberger": observer, ...}``)."""
+    lin = linear
+    scheme = build_scheme(lin, sigma=sigma)
+    observers = {"luenberger": luenberger(lin.A, lin.B, lin.C),
+                 "kalman": kalman(lin.A, lin.B, lin.C, lin.D),
+                 "uio": unknown_input_observer(lin.A, lin.B, lin.C, lin.D)}
+    observers.update(baselines or {})
+    detectors = {"smo": scheme}
+    for name, observer in observers.items():
+        detectors[name] = ResidualDetector(replace(observer, name=name,
+                                                   form=replace(observer.form, name=name)))
+    return detectors

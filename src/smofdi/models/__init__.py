@@ -2,8 +2,8 @@
 linearisation, and the paper's printed linear model."""
 
 from .aero import AeroSet, PolynomialTable, load_aero
-from .hsv import INPUT_NAMES, STATE_NAMES, FlightCondition, HSVModel
-from .linearize import PAPER_C, PAPER_D, LinearModel, linearize
+from .hsv import INPUT_NAMES, PAPER_C, PAPER_D, STATE_NAMES, FlightCondition, HSVModel
+from .linearize import LinearModel, linearize
 from .trim import TrimPoint, TrimSpec, trim
 from .vehicle import Vehicle, load_vehicle
 

@@ -15,7 +15,7 @@ polynomials in the Mach number, the angles and the deflections. Two file formats
     ``delta_3, delta_4`` (``f(rud) -> f(delta_3)/2 + f(delta_4)/2``).
 
 Both compile to one :class:`PolynomialTable` of monomials in radians, evaluated by a numba
-kernel that allocates nothing.
+kernel that allocates nothing (:func:`evaluate_terms` on the table's :class:`TermTable`).
 """
 
 from __future__ import annotations
@@ -24,12 +24,12 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
 
-from .._config import check_keys, read_toml, require_number
+from ..datafiles import check_keys, read_toml, require_number
 from ..errors import ConfigError
 
 __all__ = [
@@ -41,15 +41,49 @@ __all__ = [
     "PAPER_TERMS",
     "WINGED_CONE_TABLES",
     "evaluate_terms",
+    "TermTable",
+    "TermScratch",
+    "term_scratch",
 ]
 
 CHANNELS = ("Cx", "Cy", "Cz", "mx", "my", "mz")
 # Variables of the monomials, in this order. Angles and deflections in rad, rates in rad/s.
 VARIABLES = ("Ma", "alpha", "beta", "d1", "d2", "d3", "d4", "wx", "wy", "wz")
 _VAR = {name: i for i, name in enumerate(VARIABLES)}
-MAX_POWER = 7  # evaluate_terms spells out alpha**0 .. alpha**7
+MAX_POWER = 7  # highest power of a variable in a monomial
 _WIDTH = MAX_POWER + 1  # a compile-time constant of the kernel
 _SLOTS = 4
+_ALPHA = 1  # VARIABLES.index("alpha")
+
+
+class TermTable(NamedTuple):
+    """The grouped polynomials the compiled evaluator reads: one group per (channel,
+    monomial without alpha), its polynomial in alpha, groups sorted by falling degree.
+
+    poly : (MAX_POWER + 1, G)  coefficients of ``alpha**k`` (row k) of every group
+    degree_count : (MAX_POWER + 1,) int  groups with a non-zero ``alpha**k`` coefficient or a
+        higher one: row k of ``poly`` is zero past ``degree_count[k]``
+    channel : (G,) int  index into :data:`CHANNELS`
+    index : (G, 3) int  flat indices ``var * (MAX_POWER + 1) + power`` of the other factors
+    """
+
+    poly: np.ndarray
+    degree_count: np.ndarray
+    channel: np.ndarray
+    index: np.ndarray
+
+
+class TermScratch(NamedTuple):
+    """Workspaces of :func:`evaluate_terms`: the powers of every variable and one value per
+    group."""
+
+    powers: np.ndarray
+    terms: np.ndarray
+
+
+def term_scratch(table: TermTable, dtype=np.float64) -> TermScratch:
+    return TermScratch(np.empty(len(VARIABLES) * _WIDTH, dtype=dtype),
+                       np.empty(table.poly.shape[1], dtype=dtype))
 
 # eq. (3): key -> (channel, {variable: power})
 PAPER_TERMS: dict[str, tuple[str, dict[str, int]]] = {
@@ -125,19 +159,14 @@ class PolynomialTable:
     coef : (K,) ndarray
     channel : (K,) int ndarray, index into :data:`CHANNELS`
     var, power : (K, 4) int ndarrays, index into :data:`VARIABLES` and exponent per slot
-    poly, group_channel, group_index : the same polynomials grouped for the compiled kernel:
-        one row per (channel, monomial without alpha), with the coefficients of
-        ``alpha**0 .. alpha**MAX_POWER`` in ``poly`` (G, MAX_POWER+1) and the flat indices
-        ``var * (MAX_POWER+1) + power`` of the other factors in ``group_index`` (G, 3)
+    grouped : TermTable  the same polynomials grouped for the compiled evaluator
     """
 
     coef: np.ndarray
     channel: np.ndarray
     var: np.ndarray
     power: np.ndarray
-    poly: np.ndarray
-    group_channel: np.ndarray
-    group_index: np.ndarray
+    grouped: TermTable
 
     @classmethod
     def from_terms(cls, terms: dict[tuple[int, tuple[tuple[int, int], ...]], float]):
@@ -160,17 +189,38 @@ class PolynomialTable:
                                   f"besides alpha")
             row = groups.setdefault((channel[k], rest), np.zeros(MAX_POWER + 1))
             row[dict(monomial).get(alpha, 0)] += coef[k]
-        ordered = sorted(groups)
-        poly = np.array([groups[g] for g in ordered]).reshape(-1, MAX_POWER + 1)
+        # falling degree in alpha: row k of the evaluation touches the first groups only
+        def degree(key):
+            nonzero = np.flatnonzero(groups[key])
+            return int(nonzero[-1]) if nonzero.size else 0
+
+        # and, within a degree, channels taken in turn, so that consecutive groups add into
+        # different channels (no chain of dependent additions into one)
+        by_degree: dict[int, list] = {}
+        for g in sorted(groups):
+            by_degree.setdefault(degree(g), []).append(g)
+        ordered = []
+        for d in sorted(by_degree, reverse=True):
+            turn: dict[int, int] = {}
+            ranked = []
+            for g in by_degree[d]:
+                turn[g[0]] = turn.get(g[0], -1) + 1
+                ranked.append((turn[g[0]], g[0], g))
+            ordered += [g for _, _, g in sorted(ranked)]
+        poly = np.array([groups[g] for g in ordered]).reshape(-1, MAX_POWER + 1).T.copy()
+        degrees = np.array([degree(g) for g in ordered], dtype=np.int64)
+        degree_count = np.array([np.sum(degrees >= k) for k in range(MAX_POWER + 1)],
+                                dtype=np.int64)
+        degree_count[0] = len(ordered)
         group_channel = np.array([g[0] for g in ordered], dtype=np.int64)
         group_index = np.zeros((len(ordered), _SLOTS - 1), dtype=np.int64)  # 0 -> v[0]**0 = 1
         for g, (_, rest) in enumerate(ordered):
             for slot, (v, p) in enumerate(rest):
                 group_index[g, slot] = v * (MAX_POWER + 1) + p
-        arrays = (coef, channel, var, power, poly, group_channel, group_index)
-        for array in arrays:
+        for array in (coef, channel, var, power, poly, degree_count, group_channel, group_index):
             array.setflags(write=False)
-        return cls(*arrays)
+        return cls(coef, channel, var, power,
+                   TermTable(poly, degree_count, group_channel, group_index))
 
     def at_mach(self, mach: float) -> PolynomialTable:
         """The same polynomials with the Mach number fixed: its powers folded into the
@@ -200,44 +250,37 @@ class PolynomialTable:
         dtype = np.complex128 if np.iscomplexobj(v) else np.float64
         v = v.astype(dtype)
         out = np.zeros(len(CHANNELS), dtype=dtype)
-        pw = np.empty(len(VARIABLES) * (MAX_POWER + 1), dtype=dtype)
-        evaluate_terms(v, self.poly, self.group_channel, self.group_index, pw, out)
+        evaluate_terms(v, self.grouped, term_scratch(self.grouped, dtype), out)
         return out
 
 
 @numba.njit(cache=True, nogil=True, fastmath=True, inline="always")
-def evaluate_terms(v, poly, group_channel, group_index, pw, out):  # pragma: no cover
-    """Sum the grouped polynomials into ``out`` (6,); ``pw`` (NV*(MAX_POWER+1),) is a
-    workspace of powers, ``pw[i*(MAX_POWER+1) + k] = v[i]**k``.
+def evaluate_terms(v, table, scratch, out):  # pragma: no cover
+    """Sum the grouped polynomials of ``table`` (a :class:`TermTable`) into ``out`` (6,) at
+    the variables ``v``; ``scratch`` is a :class:`TermScratch` of the same dtype as ``v``.
 
-    The powers of alpha stay in registers and each channel is summed in a local before one
-    store (groups are sorted by channel): this halves the time of the plain double loop.
+    Each group's polynomial in alpha is summed row by row of ``poly`` over the groups that
+    have that power (contiguous, vectorised loops), then multiplied by the group's other
+    factors and added to its channel.
     """
-    for i in range(v.shape[0]):
+    pw, terms = scratch.powers, scratch.terms
+    for i in range(v.shape[0]):  # pw[i * (MAX_POWER + 1) + k] = v[i] ** k
         base = i * _WIDTH
         pw[base] = 1.0
-        for k in range(1, _WIDTH):
+        for k in range(1, _WIDTH):  # a fixed count: unrolled (a variable one is slower)
             pw[base + k] = pw[base + k - 1] * v[i]
+    poly, count = table.poly, table.degree_count
+    for g in range(poly.shape[1]):
+        terms[g] = poly[0, g]
+    for k in range(1, _WIDTH):
+        ak = pw[_ALPHA * _WIDTH + k]
+        for g in range(count[k]):
+            terms[g] += poly[k, g] * ak
     for c in range(out.shape[0]):
         out[c] = 0.0
-    a1 = v[1]  # alpha, MAX_POWER = 7  # evaluate_terms spells out alpha**0 .. alpha**7
-    a2 = a1 * a1
-    a3 = a2 * a1
-    a4 = a2 * a2
-    a5 = a4 * a1
-    a6 = a4 * a2
-    a7 = a4 * a3
-    channel = group_channel[0] if group_channel.shape[0] else 0
-    total = 0.0 * a1
-    for g in range(poly.shape[0]):
-        acc = (poly[g, 0] + poly[g, 1] * a1 + poly[g, 2] * a2 + poly[g, 3] * a3
-               + poly[g, 4] * a4 + poly[g, 5] * a5 + poly[g, 6] * a6 + poly[g, 7] * a7)
-        if group_channel[g] != channel:
-            out[channel] += total
-            total = 0.0 * a1
-            channel = group_channel[g]
-        total += acc * pw[group_index[g, 0]] * pw[group_index[g, 1]] * pw[group_index[g, 2]]
-    out[channel] += total
+    index = table.index
+    for g in range(poly.shape[1]):
+        out[table.channel[g]] += terms[g] * pw[index[g, 0]] * pw[index[g, 1]] * pw[index[g, 2]]
 
 
 @dataclass(frozen=True)

@@ -27,21 +27,37 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numba
 import numpy as np
 
-from .._validation import as_vector
 from ..atmosphere import atmosphere as evaluate_atmosphere
-from .aero import MAX_POWER, VARIABLES, AeroSet, PolynomialTable, evaluate_terms, load_aero
+from ..validation import as_vector
+from .aero import (
+    VARIABLES,
+    AeroSet,
+    PolynomialTable,
+    TermScratch,
+    TermTable,
+    evaluate_terms,
+    load_aero,
+    term_scratch,
+)
 from .vehicle import Vehicle, load_vehicle
 
-__all__ = ["HSVModel", "FlightCondition", "STATE_NAMES", "INPUT_NAMES", "hsv_rhs"]
+__all__ = ["HSVModel", "FlightCondition", "STATE_NAMES", "INPUT_NAMES", "hsv_rhs", "PAPER_C",
+           "PAPER_D", "RHSScratch", "rhs_scratch"]
 
 STATE_NAMES = ("omega_x", "omega_y", "omega_z", "alpha", "beta", "gamma_v")
 INPUT_NAMES = ("delta_1", "delta_2", "delta_3", "delta_4")
 N_STATES = 6
 N_INPUTS = 4
+
+#: The paper's measurement: the three rates and alpha, C = [I4 0].
+PAPER_C = np.hstack([np.eye(4), np.zeros((4, 2))])
+#: The paper's uncertainty distribution, D = 0.1 e4 (eta enters the alpha equation).
+PAPER_D = np.array([[0.0], [0.0], [0.0], [0.1], [0.0], [0.0]])
 
 # Layout of the parameter vector of the compiled right-hand side.
 P_MASS, P_JXX, P_JYY, P_JZZ, P_V, P_QS, P_QSL, P_G, P_MACH, P_GYRO = range(10)
@@ -72,14 +88,28 @@ class FlightCondition:
     atmosphere: str
 
 
+class RHSScratch(NamedTuple):
+    """Workspaces of :func:`hsv_rhs`: the monomial variables (10,), the evaluator's scratch
+    and the six coefficients."""
+
+    variables: np.ndarray
+    terms: TermScratch
+    coefficients: np.ndarray
+
+
+def rhs_scratch(table: TermTable, dtype=np.float64) -> RHSScratch:
+    return RHSScratch(np.empty(len(VARIABLES), dtype=dtype), term_scratch(table, dtype),
+                      np.empty(6, dtype=dtype))
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
-def hsv_rhs(x, u, params, poly, group_channel, group_index, v, pw, c, out):  # pragma: no cover
+def hsv_rhs(x, u, params, table, scratch, out):  # pragma: no cover
     """Compiled eq. (1)-(2): write xdot into ``out`` (6,).
 
-    ``poly, group_channel, group_index`` are a :class:`PolynomialTable`'s grouped arrays;
-    ``v`` (10,), ``pw`` (10*(MAX_POWER+1),) and ``c`` (6,) are workspaces of the same dtype
-    as ``x``; nothing is allocated.
+    ``table`` is a :class:`~smofdi.models.aero.TermTable` (the coefficient polynomials),
+    ``scratch`` an :class:`RHSScratch` of the same dtype as ``x``; nothing is allocated.
     """
+    v, c = scratch.variables, scratch.coefficients
     wx, wy, wz, alpha, beta, gamma = x[0], x[1], x[2], x[3], x[4], x[5]
     v[0] = params[P_MACH]
     v[1] = alpha
@@ -91,7 +121,7 @@ def hsv_rhs(x, u, params, poly, group_channel, group_index, v, pw, c, out):  # p
     v[7] = wx
     v[8] = wy
     v[9] = wz
-    evaluate_terms(v, poly, group_channel, group_index, pw, c)  # eq. (3)
+    evaluate_terms(v, table, scratch.terms, c)  # eq. (3)
     mass = params[P_MASS]
     jxx, jyy, jzz = params[P_JXX], params[P_JYY], params[P_JZZ]
     velocity = params[P_V]
@@ -252,22 +282,14 @@ class HSVModel:
                        params=params)
 
     # ------------------------------------------------------------------ evaluation
-    def workspace(self, dtype=np.float64):
-        """Scratch arrays ``(v, pw, c, out)`` for :func:`hsv_rhs`."""
-        return (
-            np.empty(len(VARIABLES), dtype=dtype),
-            np.empty(len(VARIABLES) * (MAX_POWER + 1), dtype=dtype),
-            np.empty(6, dtype=dtype),
-            np.empty(N_STATES, dtype=dtype),
-        )
-
-    def _rhs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Unchecked right-hand side; accepts complex arrays (complex-step derivatives)."""
+    def rhs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``f(x, u)`` of eq. (1) without input checks (the fast path for trim and
+        linearisation); accepts complex arrays, for complex-step derivatives."""
         dtype = np.complex128 if (np.iscomplexobj(x) or np.iscomplexobj(u)) else np.float64
-        v, pw, c, out = self.workspace(dtype)
-        t = self.flight_table
-        hsv_rhs(x.astype(dtype), u.astype(dtype), self.params, t.poly, t.group_channel,
-                t.group_index, v, pw, c, out)
+        table = self.flight_table.grouped
+        out = np.empty(N_STATES, dtype=dtype)
+        hsv_rhs(np.asarray(x, dtype), np.asarray(u, dtype), self.params, table,
+                rhs_scratch(table, dtype), out)
         return out
 
     def dynamics(self, t: float, x, u) -> np.ndarray:
@@ -281,7 +303,7 @@ class HSVModel:
         """
         x = as_vector("x", x, N_STATES)
         u = as_vector("u", u, N_INPUTS)
-        return self._rhs(x, u)
+        return self.rhs(x, u)
 
     def coefficients(self, x, u) -> np.ndarray:
         """The six coefficients ``[Cx, Cy, Cz, mx, my, mz]`` of eq. (3) at ``(x, u)``."""
@@ -295,6 +317,28 @@ class HSVModel:
         u = np.asarray(u)
         mach = self.condition.mach if mach is None else mach
         return np.concatenate(([mach], x[3:5], u, x[0:3]))
+
+    def operating_condition(self) -> dict:
+        """The flight condition a trim holds for: Mach number and altitude [m]."""
+        return {"mach": self.condition.mach, "altitude": self.condition.altitude}
+
+    def describe(self) -> str:
+        return (f"coefficient set {self.aero.name!r} at Mach {self.condition.mach}, altitude "
+                f"{self.condition.altitude:.0f} m")
+
+    def variable_bounds(self, name: str) -> tuple[float, float]:
+        """Range [rad] a trim may search for state or input ``name``: the coefficient set's
+        valid range for alpha, beta and the deflections, +-90 deg for the others."""
+        limits = self.aero.valid_range
+        if name == "alpha":
+            a, b = limits["alpha_deg"]
+        elif name == "beta":
+            a, b = limits["beta_deg"]
+        elif name in INPUT_NAMES:
+            a, b = limits["deflection_deg"]
+        else:  # rates and gamma_v
+            a, b = -90.0, 90.0
+        return math.radians(a), math.radians(b)
 
     def derivative_scale(self) -> np.ndarray:
         """Factors that turn each state derivative into a dimensionless residual.
@@ -315,8 +359,10 @@ class HSVModel:
         return trim(self, spec, **kwargs)
 
     def linearize(self, trim_point=None, C=None, D=None):
-        """Taylor linearisation at a trim point, eq. (4); see
-        :func:`smofdi.models.linearize.linearize`."""
+        """Taylor linearisation at a trim point, eq. (4), with the paper's ``C = [I4 0]`` and
+        ``D = 0.1 e4`` unless given; see :func:`smofdi.models.linearize.linearize`."""
         from .linearize import linearize
 
-        return linearize(self, self.trim() if trim_point is None else trim_point, C=C, D=D)
+        point = self.trim() if trim_point is None else trim_point
+        return linearize(self, point.x, point.u, C=PAPER_C if C is None else C,
+                         D=PAPER_D if D is None else D)

@@ -1,4 +1,9 @@
-"""Taylor linearisation of the HSV model at a trim point, eq. (4)."""
+"""Taylor linearisation at an operating point, eq. (4), by complex-step differentiation.
+
+Works on any system with a public right-hand side ``rhs(x, u)`` that accepts complex arrays
+and names for its states and inputs (``state_names``, ``input_names``), such as
+:class:`smofdi.models.hsv.HSVModel`.
+"""
 
 from __future__ import annotations
 
@@ -7,16 +12,9 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from .._validation import as_matrix
-from .hsv import INPUT_NAMES, N_INPUTS, N_STATES, STATE_NAMES, HSVModel
-from .trim import TrimPoint
+from ..validation import as_matrix
 
-__all__ = ["LinearModel", "linearize", "complex_step_jacobian", "PAPER_C", "PAPER_D"]
-
-#: The paper's measurement: the three rates and alpha, C = [I4 0].
-PAPER_C = np.hstack([np.eye(4), np.zeros((4, 2))])
-#: The paper's uncertainty distribution, D = 0.1 e4 (eta enters the alpha equation).
-PAPER_D = np.array([[0.0], [0.0], [0.0], [0.1], [0.0], [0.0]])
+__all__ = ["LinearModel", "linearize", "complex_step_jacobian"]
 
 
 @dataclass(frozen=True)
@@ -31,6 +29,7 @@ class LinearModel:
     D : (n, h) ndarray  uncertainty distribution of eta (not a feedthrough)
     x_trim : (n,) ndarray
     u_trim : (m,) ndarray
+    state_names, input_names : names of the states and inputs
     """
 
     A: np.ndarray
@@ -39,12 +38,13 @@ class LinearModel:
     D: np.ndarray
     x_trim: np.ndarray
     u_trim: np.ndarray
-    state_names: tuple[str, ...] = STATE_NAMES
-    input_names: tuple[str, ...] = INPUT_NAMES
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
 
     def to_statespace(self, include_uncertainty: bool = False) -> control.StateSpace:
-        """A ``control.StateSpace`` with inputs ``u`` (and ``eta`` when asked), outputs ``y``
-        and zero feedthrough."""
+        """A ``control.StateSpace`` with named states, inputs ``u`` (and ``eta_1 ..`` when
+        asked), outputs ``y_1 ..`` and zero feedthrough. Every design function of smofdi
+        accepts it in place of ``(A, B, C, D)``."""
         B = np.hstack([self.B, self.D]) if include_uncertainty else self.B
         inputs = list(self.input_names)
         if include_uncertainty:
@@ -63,9 +63,10 @@ class LinearModel:
 def complex_step_jacobian(function, point: np.ndarray, step: float = 1e-30) -> np.ndarray:
     """Jacobian of ``function`` at ``point`` by the complex step: ``Im f(x + i h e_j) / h``.
 
-    Exact to rounding for real-analytic functions (no subtractive cancellation).
+    Exact to rounding for real-analytic functions (no subtractive cancellation). ``point``
+    may itself be complex with a zero imaginary part.
     """
-    point = np.asarray(point, dtype=float)
+    point = np.asarray(point)
     columns = []
     for j in range(point.size):
         shifted = point.astype(complex)
@@ -74,17 +75,19 @@ def complex_step_jacobian(function, point: np.ndarray, step: float = 1e-30) -> n
     return np.column_stack(columns)
 
 
-def linearize(model: HSVModel, trim_point: TrimPoint, C=None, D=None) -> LinearModel:
-    """``A = df/dx``, ``B = df/du`` at ``trim_point`` by complex-step differentiation.
+def linearize(system, x0, u0, C=None, D=None) -> LinearModel:
+    """``A = df/dx``, ``B = df/du`` of ``system.rhs`` at ``(x0, u0)`` (eq. (4)).
 
-    ``C`` defaults to the paper's ``[I4 0]`` and ``D`` to the paper's ``0.1 e4``.
+    ``C`` defaults to the full state, ``D`` to no uncertainty channel.
     """
-    x0, u0 = trim_point.x, trim_point.u
-    A = complex_step_jacobian(lambda x: model._rhs(x, u0.astype(complex)), x0)
-    B = complex_step_jacobian(lambda u: model._rhs(x0.astype(complex), u), u0)
-    C = PAPER_C.copy() if C is None else as_matrix("C", C, (None, N_STATES))
-    D = PAPER_D.copy() if D is None else as_matrix("D", D, (N_STATES, None))
+    x0 = np.asarray(x0, float)
+    u0 = np.asarray(u0, float)
+    n = x0.size
+    A = complex_step_jacobian(lambda x: system.rhs(x, u0.astype(complex)), x0)
+    B = complex_step_jacobian(lambda u: system.rhs(x0.astype(complex), u), u0)
+    C = np.eye(n) if C is None else as_matrix("C", C, (None, n))
+    D = np.zeros((n, 0)) if D is None else as_matrix("D", D, (n, None))
     for array in (A, B, C, D):
         array.setflags(write=False)
-    assert B.shape == (N_STATES, N_INPUTS)
-    return LinearModel(A, B, C, D, x0.copy(), u0.copy())
+    return LinearModel(A, B, C, D, x0.copy(), u0.copy(), tuple(system.state_names),
+                       tuple(system.input_names))

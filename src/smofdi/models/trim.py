@@ -1,4 +1,10 @@
-"""Equilibrium (trim) of the nonlinear HSV model: all six derivatives of eq. (1) zero."""
+"""Equilibrium (trim): all derivatives of ``xdot = f(x, u)`` zero.
+
+Works on any system with a public right-hand side ``rhs(x, u)`` (complex input allowed),
+``state_names``, ``input_names`` and ``variable_bounds(name)``; optional are
+``derivative_scale()`` (to make the residual dimensionless), ``operating_condition()`` and
+``describe()`` (for the messages), as :class:`smofdi.models.hsv.HSVModel` provides.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +16,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import TrimError
-from .hsv import INPUT_NAMES, STATE_NAMES, HSVModel
+from .linearize import complex_step_jacobian
 
 __all__ = ["TrimSpec", "TrimPoint", "trim"]
 
@@ -20,44 +26,56 @@ class TrimSpec:
     """Which states and inputs the trim may choose, and the values of the others.
 
     The default is the paper's cruise: zero rates, ``beta = gamma_v = 0``, and the solver
-    chooses ``alpha`` and all four deflections. A fitted coefficient set is not exactly
+    chooses ``alpha`` and all the deflections. A fitted coefficient set is not exactly
     symmetric between the left and right surfaces, so ``delta_1 = delta_2`` alone may leave
     a residual yaw moment; with all four deflections free the solver finds the balance
-    (where surfaces act in pairs, the bounded least-squares step keeps them equal).
+    (where surfaces act in pairs, the bounded least-squares step keeps them equal). Names are
+    checked against the system when the trim runs.
 
     Attributes
     ----------
-    free_states, free_inputs : tuple of names from STATE_NAMES / INPUT_NAMES
+    free_states : tuple of state names
+    free_inputs : tuple of input names, or ``None`` for every input
     fixed : mapping name -> value for any state or input that is not free (others are 0)
     initial : mapping name -> initial guess for free variables
     """
 
     free_states: tuple[str, ...] = ("alpha",)
-    free_inputs: tuple[str, ...] = INPUT_NAMES
+    free_inputs: tuple[str, ...] | None = None
     fixed: Mapping[str, float] = field(default_factory=dict)
     initial: Mapping[str, float] = field(default_factory=dict)
 
     def __post_init__(self):
         object.__setattr__(self, "free_states", tuple(self.free_states))
-        object.__setattr__(self, "free_inputs", tuple(self.free_inputs))
-        for name in self.free_states:
-            if name not in STATE_NAMES:
-                raise ValueError(f"unknown state {name!r} in free_states; states: {STATE_NAMES}")
-        for name in self.free_inputs:
-            if name not in INPUT_NAMES:
-                raise ValueError(f"unknown input {name!r} in free_inputs; inputs: {INPUT_NAMES}")
-        free = set(self.free_states) | set(self.free_inputs)
+        if self.free_inputs is not None:
+            object.__setattr__(self, "free_inputs", tuple(self.free_inputs))
         for name, value in {**self.fixed, **self.initial}.items():
-            if name not in STATE_NAMES + INPUT_NAMES:
-                raise ValueError(f"unknown variable {name!r}; use names from "
-                                 f"{STATE_NAMES + INPUT_NAMES}")
             if not math.isfinite(float(value)):
                 raise ValueError(f"value of {name!r} must be finite, got {value}")
-        both = sorted(free & set(self.fixed))
+        both = sorted((set(self.free_states) | set(self.free_inputs or ())) & set(self.fixed))
         if both:
             raise ValueError(f"{both[0]!r} is both free and fixed; remove it from one of them")
-        if not free:
+
+    def free(self, system) -> list[str]:
+        """The free variables for ``system``, states first; checks every name."""
+        states, inputs = tuple(system.state_names), tuple(system.input_names)
+        free_inputs = inputs if self.free_inputs is None else self.free_inputs
+        for name in self.free_states:
+            if name not in states:
+                raise ValueError(f"unknown state {name!r} in free_states; states: {states}")
+        for name in free_inputs:
+            if name not in inputs:
+                raise ValueError(f"unknown input {name!r} in free_inputs; inputs: {inputs}")
+        for name in {**self.fixed, **self.initial}:
+            if name not in states + inputs:
+                raise ValueError(f"unknown variable {name!r}; use names from {states + inputs}")
+        both = sorted(set(free_inputs) & set(self.fixed))
+        if both:
+            raise ValueError(f"{both[0]!r} is both free and fixed; remove it from one of them")
+        names = list(self.free_states) + list(free_inputs)
+        if not names:
             raise ValueError("a trim needs at least one free state or input")
+        return names
 
 
 @dataclass(frozen=True)
@@ -66,12 +84,12 @@ class TrimPoint:
 
     Attributes
     ----------
-    x : (6,) ndarray  trim state
-    u : (4,) ndarray  trim deflections [rad]
-    residual : float  max |xdot_i| scaled by :meth:`HSVModel.derivative_scale`
-    xdot : (6,) ndarray  the unscaled derivative at the trim
+    x : (n,) ndarray  trim state
+    u : (m,) ndarray  trim inputs
+    residual : float  max |xdot_i| scaled by the system's ``derivative_scale``
+    xdot : (n,) ndarray  the unscaled derivative at the trim
     spec : TrimSpec
-    mach, altitude : float
+    condition : dict  the system's operating condition (for the HSV: mach, altitude)
     """
 
     x: np.ndarray
@@ -79,91 +97,63 @@ class TrimPoint:
     residual: float
     xdot: np.ndarray
     spec: TrimSpec
-    mach: float
-    altitude: float
+    condition: dict = field(default_factory=dict)
+
+    @property
+    def mach(self) -> float | None:
+        return self.condition.get("mach")
+
+    @property
+    def altitude(self) -> float | None:
+        return self.condition.get("altitude")
 
     def to_dict(self) -> dict:
-        return {
-            "x": self.x.tolist(),
-            "u": self.u.tolist(),
-            "residual": float(self.residual),
-            "mach": self.mach,
-            "altitude": self.altitude,
-        }
+        return {"x": self.x.tolist(), "u": self.u.tolist(), "residual": float(self.residual),
+                **self.condition}
 
 
-def _bounds(model: HSVModel, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    limits = model.aero.valid_range
-    low, high = [], []
-    for name in names:
-        if name == "alpha":
-            a, b = limits["alpha_deg"]
-        elif name == "beta":
-            a, b = limits["beta_deg"]
-        elif name in INPUT_NAMES:
-            a, b = limits["deflection_deg"]
-        else:  # rates and gamma_v
-            a, b = -90.0, 90.0
-        low.append(math.radians(a))
-        high.append(math.radians(b))
-    return np.array(low), np.array(high)
-
-
-def trim(
-    model: HSVModel,
-    spec: TrimSpec | None = None,
-    *,
-    tolerance: float = 1e-9,
-) -> TrimPoint:
-    """Solve ``f(x, u) = 0`` of eq. (1) for the free variables of ``spec``.
-
-    A bounded least-squares problem (scipy ``least_squares``, trust-region reflective, with
-    complex-step Jacobians) over the coefficient set's valid range of ``alpha``, ``beta``
-    and the deflections. Residuals are scaled to coefficient units (see
-    :meth:`HSVModel.derivative_scale`).
-
-    Raises
-    ------
-    TrimError
-        When the smallest scaled residual in the valid range exceeds ``tolerance``; the
-        message gives the residual and the variables that sit on a bound.
-    """
-    spec = TrimSpec() if spec is None else spec
-    names = list(spec.free_states) + list(spec.free_inputs)
-    index = {name: i for i, name in enumerate(STATE_NAMES + INPUT_NAMES)}
-    base = np.zeros(len(STATE_NAMES) + len(INPUT_NAMES))
+def _problem(system, spec: TrimSpec):
+    """The free variables, their bounds, the fixed base point and the scaled residual."""
+    names = spec.free(system)
+    every = tuple(system.state_names) + tuple(system.input_names)
+    n = len(system.state_names)
+    index = {name: i for i, name in enumerate(every)}
+    base = np.zeros(len(every))
     for name, value in spec.fixed.items():
         base[index[name]] = float(value)
-    free = np.array([index[n] for n in names])
-    scale = 1.0 / model.derivative_scale()
-    low, high = _bounds(model, names)
-    for name in spec.fixed:
-        if name in ("alpha", "beta") or name in INPUT_NAMES:
-            (a,), (b,) = _bounds(model, [name])
-            if not a <= base[index[name]] <= b:
-                raise TrimError(
-                    f"fixed {name} = {base[index[name]]:.4g} rad is outside the valid range "
-                    f"[{a:.4g}, {b:.4g}] rad of coefficient set {model.aero.name!r}"
-                )
+        low, high = system.variable_bounds(name)
+        if name in system.input_names or name in ("alpha", "beta"):
+            if not low <= base[index[name]] <= high:
+                raise TrimError(f"fixed {name} = {base[index[name]]:.4g} rad is outside the "
+                                f"valid range [{low:.4g}, {high:.4g}] rad of "
+                                f"{_describe(system)}")
+    free = np.array([index[name] for name in names])
+    scale = getattr(system, "derivative_scale", lambda: np.ones(n))()
+    bounds = np.array([system.variable_bounds(name) for name in names]).T
 
     def residual(z):
         w = base.astype(z.dtype)
         w[free] = z
-        return model._rhs(w[:6], w[6:]) * scale
+        return system.rhs(w[:n], w[n:]) / scale
+
+    return names, bounds, base, free, residual
+
+
+def _describe(system) -> str:
+    return system.describe() if hasattr(system, "describe") else type(system).__name__
+
+
+def _solve(names, bounds, spec, residual, input_names, tolerance):
+    """Two-stage bounded least squares from a few starting points: the best solution."""
+    low, high = bounds
 
     def jacobian(z):
-        h = 1e-30
-        J = np.empty((6, z.size))
-        for j in range(z.size):
-            step = z.astype(complex)
-            step[j] += 1j * h
-            J[:, j] = residual(step).imag / h
-        return J
+        return complex_step_jacobian(residual, z)
 
-    regularise = np.array([n in INPUT_NAMES or n == "beta" for n in names], dtype=float)
+    regularise = np.array([n in input_names or n == "beta" for n in names], dtype=float)
 
     def regularised(z):
-        # Stage 1: prefer small deflections where the equilibrium is not unique.
+        # stage 1: prefer small deflections where the equilibrium is not unique
         return np.concatenate([residual(z), 1e-4 * regularise * z])
 
     def regularised_jacobian(z):
@@ -179,28 +169,45 @@ def trim(
             for i, n in enumerate(names)
         ], dtype=float)
         start = least_squares(regularised, z0, jac=regularised_jacobian, **options)
-        # Stage 2: polish the equilibrium itself from there.
+        # stage 2: polish the equilibrium itself from there
         solution = least_squares(residual, start.x, jac=jacobian, **options)
         value = float(np.max(np.abs(solution.fun)))
         if best is None or value < best[0]:
             best = (value, solution.x)
         if value <= tolerance:
             break
-    value, z = best
+    return best
+
+
+def trim(system, spec: TrimSpec | None = None, *, tolerance: float = 1e-9) -> TrimPoint:
+    """Solve ``f(x, u) = 0`` for the free variables of ``spec``.
+
+    A bounded least-squares problem (scipy ``least_squares``, trust-region reflective, with
+    complex-step Jacobians) over ``system.variable_bounds``; residuals are scaled by
+    ``system.derivative_scale()`` (for the HSV: coefficient units).
+
+    Raises
+    ------
+    TrimError
+        When the smallest scaled residual in the valid range exceeds ``tolerance``; the
+        message gives the residual and the variables that sit on a bound.
+    """
+    spec = TrimSpec() if spec is None else spec
+    names, bounds, base, free, residual = _problem(system, spec)
+    value, z = _solve(names, bounds, spec, residual, tuple(system.input_names), tolerance)
+    n = len(system.state_names)
     w = base.copy()
     w[free] = z
-    x, u = w[:6], w[6:]
+    x, u = w[:n], w[n:]
     if not value <= tolerance:
-        on_bound = [n for i, n in enumerate(names)
+        low, high = bounds
+        on_bound = [name for i, name in enumerate(names)
                     if np.isclose(z[i], low[i], atol=1e-9) or np.isclose(z[i], high[i], atol=1e-9)]
         where = f"; at a bound: {', '.join(on_bound)}" if on_bound else ""
         raise TrimError(
-            f"no trim of coefficient set {model.aero.name!r} at Mach {model.condition.mach}, "
-            f"altitude {model.condition.altitude:.0f} m within its valid range: smallest scaled "
+            f"no trim of {_describe(system)} within its valid range: smallest scaled "
             f"residual {value:.3g} > {tolerance:g}{where}. Free more variables, change the "
-            f"flight condition, or use another coefficient set"
-        )
-    return TrimPoint(
-        x=x, u=u, residual=value, xdot=model._rhs(x, u), spec=spec,
-        mach=model.condition.mach, altitude=model.condition.altitude,
-    )
+            f"flight condition, or use another coefficient set")
+    condition = system.operating_condition() if hasattr(system, "operating_condition") else {}
+    return TrimPoint(x=x, u=u, residual=value, xdot=system.rhs(x, u), spec=spec,
+                     condition=condition)

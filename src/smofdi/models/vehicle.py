@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from .._config import check_keys, read_toml, require_number
+from ..datafiles import check_keys, read_toml, require_number
 from ..errors import ConfigError
 
 __all__ = ["Vehicle", "load_vehicle"]

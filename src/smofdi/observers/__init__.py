@@ -1,4 +1,6 @@
-"""Observers that run inside the simulation loop."""
-from .base import Observer, ObserverForm
+"""The interface through which observers run inside the simulation loop: the generic
+observer form and its step rule. The designs themselves live in :mod:`smofdi.design`."""
 
-__all__ = ["Observer", "ObserverForm"]
+from .form import Observer, ObserverForm, step_limit
+
+__all__ = ["Observer", "ObserverForm", "step_limit"]

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..plots import STATE_LABELS, figure_run, plot_inputs, style
-from .study import CASES, ModelStudy
+from .section4 import CASES, ModelStudy
 
 __all__ = ["write_figures"]
 

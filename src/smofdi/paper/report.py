@@ -14,7 +14,7 @@ import numpy as np
 from ..models.linear_system import load_linear_system
 from .audit import audit_published, entry
 from .figures import write_figures
-from .study import CASES, PAPER_INITIAL_STATE, ModelStudy, run_study
+from .section4 import CASES, PAPER_INITIAL_STATE, ModelStudy, run_study
 
 __all__ = ["reproduce", "qualitative_claims"]
 
@@ -162,6 +162,7 @@ def _audit_table(entries: list[dict]) -> str:
 def _design_section(study: ModelStudy) -> str:
     scheme = study.schemes["none"]
     d = scheme.detector
+    lmi = d.lmi
     parts = [
         f"* detector: unknown input **{d.unknown_input.describe()}** (the paper's all-actuator "
         f"choice fails the conditions, see below); sliding poles "
@@ -170,8 +171,8 @@ def _design_section(study: ModelStudy) -> str:
         f"`{np.array2string(d.invariant_zeros, precision=4)}`",
         f"* rho = {d.rho:.4g} (eq. (24) with tau = {d.bounds['tau']}, kappa = "
         f"{d.bounds['kappa']}, Theta = {d.bounds['Theta']}, rho0 = {d.bounds['rho0']}), "
-        f"sigma = {d.sigma:g}, l_v = {d.lv[0, 0]:g} I, LMI gamma = {d.gamma:.3g}, margin "
-        f"{d.lmi_margin:.2e} ({d.solver}); chattering-free RK4 step {d.max_step():.3g} s",
+        f"sigma = {d.sigma:g}, l_v = {lmi.lv[0, 0]:g} I, LMI gamma = {lmi.gamma:.3g}, margin "
+        f"{lmi.margin:.2e} ({lmi.solver}); chattering-free RK4 step {d.max_step():.3g} s",
         "* isolation bank: " + ", ".join(f"observer {i}: {b.unknown_input.describe()}"
                                           for i, b in sorted(scheme.bank.items())),
         f"* threshold (no manoeuvre): level {scheme.threshold.level:.3g}, adaptive with command "
@@ -179,7 +180,7 @@ def _design_section(study: ModelStudy) -> str:
         f"RMS window {scheme.settings.window} s, persistence {scheme.settings.persistence} s",
         "",
         "L0 =",
-        _matrix(d.L0),
+        _matrix(lmi.L0),
         "L =",
         _matrix(d.L),
         "G =",
@@ -188,23 +189,10 @@ def _design_section(study: ModelStudy) -> str:
     return "\n".join(parts)
 
 
-def _markdown(studies, audit, claims, figures, duration) -> str:
-    own, paper = studies["own"], studies["paper-linear"]
-    loop = own.loop
+def _model_section(loop) -> str:
     model = loop.model
-    c = model.condition
-    v = model.vehicle
-    failing = [e for e in audit + claims if not e["holds"]]
-    holding = [e for e in audit + claims if e["holds"]]
-    figure_md = "\n\n".join(f"![{name}]({file})" for name, file in figures["own"].items())
-    paper_figs = "\n\n".join(f"![{name}](paper-linear/{file})"
-                             for name, file in figures["paper-linear"].items())
-    return f"""# Reproduction of Hu et al., Electronics 2022, 11(19), 3059
-
-Sliding mode observer fault detection for a hypersonic vehicle, run by `smofdi paper`
-({duration:g} s horizon). Every number below is computed by the code in this run.
-
-## 1. Model
+    c, v = model.condition, model.vehicle
+    return f"""## 1. Model
 
 The nonlinear attitude model of eqs. (1)-(3) with the NASA winged-cone coefficients
 (`{model.aero.name}`, {model.aero.description}), mapped onto the paper's axes.
@@ -218,8 +206,11 @@ The nonlinear attitude model of eqs. (1)-(3) with the NASA winged-cone coefficie
 | V, rho, dynamic pressure | {c.velocity:.2f} m/s, {c.density:.5g} kg/m^3, {c.dynamic_pressure:.6g} Pa |
 | gravity G | {c.gravity:.6g} N |
 | Euler terms | {model.euler_terms} (eq. (1) as printed) |
+"""
 
-## 2. Trim and linearisation
+
+def _linear_section(loop) -> str:
+    return f"""## 2. Trim and linearisation
 
 Trim (all six derivatives zero, scaled residual {loop.trim.residual:.2e}):
 alpha = {math.degrees(loop.trim.x[3]):.4f} deg, deflections
@@ -240,12 +231,11 @@ one surface: faults on inputs 3 and 4 can be detected but not told apart.
 `{np.array2string(loop.lqr.poles, precision=4)}`.
 Gain K:
 {_matrix(loop.lqr.K)}
+"""
 
-## 4. Sliding mode observers
 
-{_design_section(own)}
-
-## 5. Detection results, own model
+def _results_section(own: ModelStudy) -> str:
+    return f"""## 5. Detection results, own model
 
 Initial deviation {PAPER_INITIAL_STATE} (rates and alpha perturbed; beta and gamma_v, which
 the outputs do not measure, at trim where the observers start). Faults act over 5-10 s.
@@ -261,21 +251,29 @@ with poles -1..-6, steady-state Kalman filter for eta, unknown-input observer de
 from eta; each threshold calibrated on the same fault-free runs; the baselines detect only):
 
 {_comparison(own)}
+"""
 
-## 6. The printed linear model (`paper-linear`)
+
+def _paper_linear_section(paper: ModelStudy) -> str:
+    return f"""## 6. The printed linear model (`paper-linear`)
 
 {" ".join(paper.notes)}
 
 {_design_section(paper)}
 
 {_case_table(paper)}
+"""
 
-## 7. Audit of Section 4
+
+def _verdict_sections(entries: list[dict]) -> str:
+    failing = [e for e in entries if not e["holds"]]
+    holding = [e for e in entries if e["holds"]]
+    return f"""## 7. Audit of Section 4
 
 Every numerical claim of Section 4 checked on the printed matrices, and the qualitative
 results checked on both models' simulations (`audit.json` holds the same entries).
 
-{_audit_table(audit + claims)}
+{_audit_table(entries)}
 
 ## 8. What agrees with the paper and what does not
 
@@ -291,15 +289,36 @@ stable sliding motion exists for that choice. The LMI (13) as printed has a zero
 block and cannot be strictly negative definite. smofdi therefore recomputes every gain from
 the method, with the unknown-input choice the conditions allow and the bounded-real form of
 (13), and reports the paper's qualitative findings as they come out of those designs.
+"""
 
-## 9. Figures (own model)
 
-{figure_md}
+def _figure_sections(figures: dict) -> str:
+    own = "\n\n".join(f"![{name}]({file})" for name, file in figures["own"].items())
+    paper = "\n\n".join(f"![{name}](paper-linear/{file})"
+                         for name, file in figures["paper-linear"].items())
+    return f"""## 9. Figures (own model)
+
+{own}
 
 ## 10. Figures (paper-linear)
 
-{paper_figs}
+{paper}
 """
+
+
+def _markdown(studies, audit, claims, figures, duration) -> str:
+    """The report: one function per section, in the order of the paper's Section 4."""
+    own, paper = studies["own"], studies["paper-linear"]
+    head = f"""# Reproduction of Hu et al., Electronics 2022, 11(19), 3059
+
+Sliding mode observer fault detection for a hypersonic vehicle, run by `smofdi paper`
+({duration:g} s horizon). Every number below is computed by the code in this run.
+"""
+    sections = [head, _model_section(own.loop), _linear_section(own.loop),
+                f"## 4. Sliding mode observers\n\n{_design_section(own)}\n",
+                _results_section(own), _paper_linear_section(paper),
+                _verdict_sections(audit + claims), _figure_sections(figures)]
+    return "\n".join(sections)
 
 
 def _html(markdown_text: str, folder: Path) -> str:

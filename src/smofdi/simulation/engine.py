@@ -1,11 +1,18 @@
-"""The closed-loop simulation engine: checked entry points around the compiled kernel.
+"""The closed-loop simulation engine: one checked Python preparation around the compiled
+stepping loop of :mod:`smofdi.simulation.core`, shared by every plant.
 
-``Simulator`` couples the nonlinear plant, the LQR law ``u_c = -K (x - x_trim)``, the faults
-of eq. (5), the uncertainty ``D eta`` and any number of observers. ``run`` integrates with
-fixed-step RK4 or DOP853 (steps land on every fault and manoeuvre time); ``run_batch`` runs many
-scenarios on several cores (the kernel releases the GIL); ``run_reference`` integrates the
-same closed loop with scipy's ``solve_ivp`` at tight tolerance, assembled in plain Python from
-the public model and fault objects, for checking.
+:class:`ClosedLoopRunner` holds what a plant's loop needs that does not change from run to
+run (the plant record, operating point, gains, observers, actuators), packed once. ``run``
+checks a :class:`Scenario` against the loop, builds the time grid (steps land on every fault
+and manoeuvre time, no longer than the observers' step rule), the noise, the initial state
+and the scenario's records, integrates with the scenario's method (any tableau of
+:mod:`smofdi.simulation.tableaus`), and assembles a :class:`SimulationResult`. ``run_batch``
+runs many scenarios on several cores (the loop releases the GIL); ``run_reference``
+integrates the same closed loop with scipy's ``solve_ivp`` at tight tolerance, assembled in
+plain Python, for checking.
+
+:class:`Simulator` is the loop of the nonlinear HSV of eqs. (1)-(3);
+:class:`smofdi.simulation.linear.LinearLoop` the loop of a linear plant.
 """
 
 from __future__ import annotations
@@ -16,34 +23,154 @@ import itertools
 import math
 import os
 import threading
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
-from .._validation import as_matrix
-from ..faults import ActuatorLimits, fault_arrays
-from ..models.hsv import N_INPUTS, N_STATES, HSVModel
-from ..models.linearize import PAPER_C, PAPER_D
+from ..faults import ActuatorLimits, Fault
+from ..models.aero import TermTable
+from ..models.hsv import INPUT_NAMES, PAPER_C, PAPER_D, STATE_NAMES, HSVModel
 from ..models.trim import TrimPoint
-from ..observers.base import Observer, ObserverForm, pack_observers
-from .kernel import (
-    DOP853_ROWS,
-    RK4_ROWS,
-    STATUS_DIVERGED,
+from ..observers.form import Observer, ObserverForm, step_limit
+from ..validation import as_matrix
+from .core import STATUS_DIVERGED, integrate, method_record
+from .plants import HSVPlant, plant_scratch
+from .records import (
+    ActuatorRecord,
+    ExogenousRecord,
+    GridRecord,
+    LoopRecord,
+    ObserverBank,
+    ReferenceRecord,
+    ScenarioRecord,
+    UncertaintyRecord,
     buffers,
-    run_kernel,
-    run_kernel_dop853,
+    fault_record,
+    kernel_array,
+    no_exogenous,
+    outputs,
+    pack_observers,
 )
-from .results import SimulationResult, Status, assemble_result
-from .scenario import Scenario, Uncertainty
+from .results import ObserverResult, SimulationResult, Status
+from .scenario import Maneuver, Scenario, Uncertainty
+from .tableaus import Tableau, tableau
 
-__all__ = ["Simulator", "DEFAULT_BOUND"]
+__all__ = ["BatchRunner", "ClosedLoopRunner", "PackedLoop", "Simulator", "DEFAULT_BOUND",
+           "Exogenous"]
 
 #: A run has diverged when a deviation from trim exceeds this: rates 5 rad/s, angles 60 deg.
 DEFAULT_BOUND = np.array([5.0, 5.0, 5.0] + [math.radians(60.0)] * 3)
+
+
+@dataclass(frozen=True)
+class Exogenous:
+    """Time-dependent inputs of a run given as functions of ``t`` (each returns an array of
+    the size in brackets, or ``None`` for none): an open-loop input ``u`` (m) added to the
+    command, an additive actuator fault ``g`` (m) as in eq. (9), an uncertainty ``eta`` (h)
+    added to the scenario's."""
+
+    u: Callable | None = None
+    g: Callable | None = None
+    eta: Callable | None = None
+
+    def __bool__(self) -> bool:
+        return any(f is not None for f in (self.u, self.g, self.eta))
+
+
+@dataclass(frozen=True)
+class PackedLoop:
+    """What the stepping loop needs of one closed loop, packed once.
+
+    plant : the plant record (:mod:`smofdi.simulation.plants`)
+    loop : LoopRecord   actuators : ActuatorRecord   bank : ObserverBank or None
+    forms : the observers' forms, in the bank's order
+    state_names, input_names : names of the plant's states and inputs
+    max_step : the observers' step rule (:func:`smofdi.observers.step_limit`)
+    z0_maps : per observer, the matrix taking ``y(0)`` to its initial state
+    """
+
+    plant: tuple
+    loop: LoopRecord
+    actuators: ActuatorRecord
+    bank: ObserverBank | None
+    forms: tuple[ObserverForm, ...]
+    state_names: tuple[str, ...]
+    input_names: tuple[str, ...]
+    max_step: float
+    z0_maps: tuple[np.ndarray, ...]
+
+    @property
+    def n(self) -> int:
+        return self.loop.x_op.shape[0]
+
+    @property
+    def m(self) -> int:
+        return self.loop.u_op.shape[0]
+
+    @property
+    def p(self) -> int:
+        return self.loop.C.shape[0]
+
+    @property
+    def h(self) -> int:
+        return self.loop.D.shape[1]
+
+    @property
+    def actuated(self) -> bool:
+        """Whether the surfaces are first-order actuators with a state of their own."""
+        return self.actuators.time_constant > 0
+
+    def with_plant(self, plant: tuple) -> PackedLoop:
+        other = copy.copy(self)
+        object.__setattr__(other, "plant", plant)
+        return other
+
+
+def observer_forms(observers, n: int, m: int, p: int) -> tuple[ObserverForm, ...]:
+    """The observers' forms, each checked against a plant of ``n`` states, ``m`` inputs and
+    ``p`` outputs; names must be unique."""
+    forms = []
+    for observer in observers:
+        if not isinstance(observer, Observer):
+            raise ValueError(f"{observer!r} is not an observer: it needs a name and "
+                             f"observer_form()")
+        form = observer.observer_form()
+        nz = form.nz
+        expected = {"F": (nz, nz), "Bu": (nz, m), "Ky": (nz, p), "Gn": (nz, p),
+                    "Hz": (n, nz), "Hy": (n, p), "C": (p, n), "P2": (p, p)}
+        for name, shape in expected.items():
+            value = getattr(form, name)
+            if value.shape != shape:
+                raise ValueError(f"observer {form.name!r}: {name} must have shape {shape}, got "
+                                 f"{value.shape}")
+        forms.append(form)
+    names = [f.name for f in forms]
+    if len(set(names)) != len(names):
+        raise ValueError(f"observer names must be unique, got {names}")
+    return tuple(forms)
+
+
+def pack_loop(plant: tuple, *, x_op, u_op, K, C, D, bound, actuators: ActuatorRecord,
+              observers, state_names, input_names) -> PackedLoop:
+    """Check and pack one closed loop (shapes named in every error)."""
+    x_op = kernel_array(x_op)
+    n = x_op.size
+    u_op = kernel_array(u_op)
+    m = u_op.size
+    K = kernel_array(as_matrix("K", K, (m, n)))
+    C = kernel_array(as_matrix("C", C, (None, n)))
+    D = kernel_array(as_matrix("D", D, (n, None)))
+    p = C.shape[0]
+    bound = kernel_array(np.broadcast_to(np.asarray(bound, float), (n,)))
+    forms = observer_forms(observers, n, m, p)
+    bank = pack_observers(forms, n, m, p) if forms else None
+    # observers start from the first measurement: z(0) = Hz^+ (C^+ - Hy) y(0)
+    z0_maps = tuple(np.linalg.pinv(f.Hz) @ (np.linalg.pinv(f.C) - f.Hy) for f in forms)
+    return PackedLoop(plant, LoopRecord(x_op, u_op, K, C, D, bound), actuators, bank, forms,
+                      tuple(state_names), tuple(input_names),
+                      min([step_limit(f) for f in forms], default=np.inf), z0_maps)
 
 
 class BatchRunner:
@@ -54,7 +181,7 @@ class BatchRunner:
         """Run many scenarios on ``workers`` threads (default: all cores).
 
         A run that raises is returned with status ``failed`` and the reason; the others
-        complete. The compiled kernels release the GIL, so threads run in parallel.
+        complete. The compiled loop releases the GIL, so threads run in parallel.
         """
         scenarios = list(scenarios)
         workers = workers or os.cpu_count() or 1
@@ -85,18 +212,259 @@ class BatchRunner:
         return results
 
     def failed(self, scenario: Scenario, exc: BaseException) -> SimulationResult:
-        n = len(scenario.initial_state)
-        p = self.C.shape[0]
-        m = self.K.shape[0]
+        raise NotImplementedError
+
+
+class ClosedLoopRunner(BatchRunner):
+    """Runs scenarios of one packed closed loop (``self.packed``); subclasses pack their plant
+    and give the plain-Python dynamics for :meth:`run_reference`."""
+
+    packed: PackedLoop
+    #: what a divergence message says of the bound
+    bound_text: str = "the divergence bound"
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def max_step(self) -> float:
+        """The largest step the observers allow (:func:`smofdi.observers.step_limit`);
+        :meth:`run` shortens a scenario's ``dt`` to it."""
+        return self.packed.max_step
+
+    @property
+    def forms(self) -> tuple[ObserverForm, ...]:
+        return self.packed.forms
+
+    def dynamics(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Plain-Python plant derivative at absolute state ``x`` and input ``u`` (for
+        :meth:`run_reference`)."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ preparation
+    def check(self, scenario: Scenario) -> None:
+        """Raise ``ValueError`` when this loop cannot run ``scenario`` as given."""
+        pk = self.packed
+        if not isinstance(scenario, Scenario):
+            raise ValueError(f"expected a Scenario, got {type(scenario).__name__}")
+        if scenario.initial_state is not None and len(scenario.initial_state) != pk.n:
+            raise ValueError(f"initial_state has {len(scenario.initial_state)} entries, the "
+                             f"plant has {pk.n} states ({', '.join(pk.state_names)})")
+        channels = len(scenario.uncertainty.amplitude)
+        if channels != pk.h:
+            raise ValueError(f"scenario uncertainty has {channels} channels but D has {pk.h} "
+                             f"columns; use Uncertainty.none({pk.h}) or one channel per column")
+        if scenario.noise_std is not None and len(scenario.noise_std) != pk.p:
+            raise ValueError(f"noise_std needs {pk.p} entries (one per output), got "
+                             f"{len(scenario.noise_std)}")
+        for fault in scenario.faults:
+            if fault.actuator > pk.m:
+                raise ValueError(f"fault on actuator {fault.actuator}, but the plant has "
+                                 f"{pk.m} inputs ({', '.join(pk.input_names)})")
+        for component in scenario.maneuver.components:
+            if component.state not in pk.state_names:
+                raise ValueError(f"manoeuvre state {component.state!r} unknown; states: "
+                                 f"{pk.state_names}")
+
+    def initial_state(self, scenario: Scenario, z0=None) -> np.ndarray:
+        """Plant at the operating point + the scenario's deviation; actuators at rest;
+        observers from the first measurement (``x_hat(0) = C^+ y(0)``: measured states known,
+        the others at the operating point) unless ``z0`` gives their states."""
+        pk = self.packed
+        deviation = (np.zeros(pk.n) if scenario.initial_state is None
+                     else np.asarray(scenario.initial_state, float))
+        parts = [pk.loop.x_op + deviation]
+        if pk.actuated:
+            parts.append(np.zeros(pk.m))
+        if z0 is None:
+            y0 = pk.loop.C @ deviation
+            parts.extend(z @ y0 for z in pk.z0_maps)
+        else:
+            parts.extend(np.asarray(z, float) for z in z0)
+        return np.concatenate(parts)
+
+    def noise(self, scenario: Scenario, steps: int) -> np.ndarray:
+        """White measurement noise held per step, ``(steps, p)`` (zero rows without noise)."""
+        if scenario.noise_std is None:
+            return np.zeros((0, self.packed.p))
+        rng = np.random.default_rng(scenario.seed)
+        return rng.standard_normal((steps, self.packed.p)) * np.asarray(scenario.noise_std)
+
+    def grid(self, scenario: Scenario, step_rule: bool = True) -> np.ndarray:
+        """Step times of ``scenario``: its ``dt``, shortened to the observers' step rule."""
+        return scenario.time_grid(self.max_step if step_rule else math.inf)
+
+    # ------------------------------------------------------------------ running
+    def run(self, scenario: Scenario, exogenous: Exogenous | None = None) -> SimulationResult:
+        """Integrate one scenario in the compiled loop with ``scenario.method``."""
+        return self._run(scenario, exogenous)
+
+    def _run(self, scenario: Scenario, exogenous: Exogenous | None = None, z0=None,
+             step_rule: bool = True) -> SimulationResult:
+        self.check(scenario)
+        pk = self.packed
+        method = tableau(scenario.method)
+        t_grid = self.grid(scenario, step_rule)
+        steps = t_grid.size - 1
+        if scenario.output_dt is not None and not method.dense:
+            raise ValueError(f"method {scenario.method!r} has no dense output: record on the "
+                             f"step grid (record_every) or use method='dop853'")
+        t_out = np.ascontiguousarray(scenario.output_times(t_grid))
+        s0 = self.initial_state(scenario, z0)
+        grid = GridRecord(t_grid, scenario.restarts(t_grid), t_out, self.noise(scenario, steps),
+                          s0)
+        record = ScenarioRecord(
+            fault_record_of(scenario.faults), reference_record(scenario.maneuver, pk.state_names),
+            uncertainty_record(scenario.uncertainty),
+            self._exogenous(exogenous, t_grid, t_out, method) if exogenous else
+            no_exogenous(2 * pk.m + pk.h))
+        no = len(pk.forms)
+        bufs = _buffers(pk, no, s0.size, method)
+        out = outputs(t_out.size, pk.n, pk.m, pk.p, no)
+        status, recorded, t_end = _integrate(
+            (pk.plant, pk.loop, record, pk.actuators, pk.bank, grid,
+             method_record(scenario.method), bufs, out))
+        return self.result(scenario, out, recorded, status == STATUS_DIVERGED, t_end)
+
+    def _exogenous(self, exogenous: Exogenous, t_grid, t_out, method: Tableau
+                   ) -> ExogenousRecord:
+        """The exogenous functions sampled at every stage time and every recorded time."""
+        pk = self.packed
+        h = np.diff(t_grid)
+        stage_times = t_grid[:-1, None] + method.c[None, :] * h[:, None]  # (steps, S)
+        parts = ((exogenous.u, pk.m, "u"), (exogenous.g, pk.m, "g"), (exogenous.eta, pk.h, "eta"))
+
+        def table(times):
+            flat = times.ravel()
+            columns = [_sample(f, flat, size, name) for f, size, name in parts]
+            return np.ascontiguousarray(np.hstack(columns).reshape(times.shape + (-1,)))
+
+        return ExogenousRecord(table(stage_times), table(t_out))
+
+    def result(self, scenario: Scenario, out, recorded: int, diverged: bool, t_end: float
+               ) -> SimulationResult:
+        """A :class:`SimulationResult` from the loop's outputs (first ``recorded`` samples)."""
+        r = slice(0, recorded)
+        t = out.t[r]
+        observers = {}
+        for o, form in enumerate(self.packed.forms):
+            nu = out.nu[r, o]
+            estimate = nu @ form.W.T if form.W is not None else None
+            observers[form.name] = ObserverResult(form.name, out.xhat[r, o], out.ey[r, o], nu,
+                                                  estimate)
+        if scenario.faults:
+            starts = np.array([f.start for f in scenario.faults])
+            ends = np.array([f.end for f in scenario.faults])
+            active = (t[:, None] >= starts) & (t[:, None] < ends)  # (T, faults)
+        else:
+            active = np.zeros((t.size, 0), dtype=bool)
+        if diverged:
+            status = Status.DIVERGED
+            message = f"state left the bound ({self.bound_text}) at t = {t_end:.4g} s"
+        else:
+            status, message = Status.COMPLETED, ""
+        return SimulationResult(t, out.x[r], self.packed.loop.x_op, out.y[r], out.uc[r],
+                                out.u[r], active, observers, status, message, float(t_end),
+                                scenario, self.packed.state_names, self.packed.input_names)
+
+    def failed(self, scenario: Scenario, exc: BaseException) -> SimulationResult:
+        pk = self.packed
         return SimulationResult(
-            np.zeros(0), np.zeros((0, n)), np.zeros(n), np.zeros((0, p)),
-            np.zeros((0, m)), np.zeros((0, m)), np.zeros((0, 0), dtype=bool), {},
-            Status.FAILED, f"{type(exc).__name__}: {exc}", 0.0, scenario)
+            np.zeros(0), np.zeros((0, pk.n)), pk.loop.x_op, np.zeros((0, pk.p)),
+            np.zeros((0, pk.m)), np.zeros((0, pk.m)), np.zeros((0, 0), dtype=bool), {},
+            Status.FAILED, f"{type(exc).__name__}: {exc}", 0.0, scenario, pk.state_names,
+            pk.input_names)
+
+    def run_reference(self, scenario: Scenario, method: str = "Radau", rtol: float = 1e-10,
+                      atol: float = 1e-12, times=None) -> SimulationResult:
+        """The same closed loop by ``scipy.integrate.solve_ivp`` at tight tolerance, built
+        independently of the compiled loop (see :func:`smofdi.simulation.reference.reference_run`).
+        """
+        from .reference import reference_run
+
+        return reference_run(self, scenario, method=method, rtol=rtol, atol=atol, times=times)
+
+
+_ENTRY_POINTS: dict = {}
+
+
+def _integrate(args: tuple):
+    """:func:`~smofdi.simulation.core.integrate` on ``args``, skipping numba's per-call
+    typing where it can.
+
+    numba types every argument of a call in Python when it is a ``NamedTuple`` (about 0.2 us
+    a field, ~15 us for the loop's ~80): a tenth of a short run. The argument types depend
+    only on the plant kind, on whether there are observers and on the method (every array
+    is built here, float64 or int64, C-contiguous, with a fixed number of dimensions), so the
+    first call of each such kind goes through the dispatcher, and later ones straight to the
+    compiled entry point of the specialisation it chose.
+    """
+    plant, bank, method = args[0], args[4], args[6]
+    key = (type(plant), bank is None, type(method))
+    entry = _ENTRY_POINTS.get(key)
+    if entry is not None:
+        return entry(*args)
+    result = integrate(*args)
+    compiled = integrate.overloads.get(tuple(integrate.typeof_pyval(a) for a in args))
+    if compiled is not None:
+        _ENTRY_POINTS[key] = compiled.entry_point
+    return result
+
+
+def _sample(function: Callable | None, times: np.ndarray, size: int, name: str) -> np.ndarray:
+    if function is None:
+        return np.zeros((times.size, size))
+    values = np.array([np.broadcast_to(np.asarray(function(t), float), (size,)) for t in times])
+    if not np.all(np.isfinite(values)):
+        raise ValueError(f"{name}(t) returned a non-finite value")
+    return values.reshape(times.size, size)
+
+
+# ------------------------------------------------------------------ scenario records
+@functools.lru_cache(maxsize=4096)
+def fault_record_of(faults: tuple[Fault, ...]):
+    """The fault record of a scenario's faults, built once per distinct value (campaigns
+    repeat the same few)."""
+    return fault_record(faults)
+
+
+@functools.lru_cache(maxsize=1024)
+def reference_record(maneuver: Maneuver, state_names: tuple[str, ...]) -> ReferenceRecord:
+    return ReferenceRecord(*maneuver.arrays(state_names))
+
+
+@functools.lru_cache(maxsize=1024)
+def uncertainty_record(uncertainty: Uncertainty) -> UncertaintyRecord:
+    return UncertaintyRecord(np.array(uncertainty.amplitude), np.array(uncertainty.frequency),
+                             np.array(uncertainty.phase))
+
+
+_THREAD = threading.local()
+
+
+def _buffers(pk: PackedLoop, observers: int, ns: int, method: Tableau):
+    """This thread's loop buffers for these sizes (the loop overwrites them each run)."""
+    cache = getattr(_THREAD, "buffers", None)
+    if cache is None:
+        cache = _THREAD.buffers = {}
+    key = (type(pk.plant), pk.n, pk.m, pk.p, pk.h, observers, ns, method.A.shape[0],
+           method.P.shape[1])
+    if key not in cache:
+        cache[key] = buffers(pk.n, pk.m, pk.p, pk.h, observers, ns, method.A.shape[0],
+                             method.P.shape[1], plant_scratch(pk.plant))
+    return cache[key]
+
+
+# ------------------------------------------------------------------ the HSV
+def hsv_plant(model: HSVModel) -> HSVPlant:
+    """The compiled record of ``model`` (its table at the cruise Mach number)."""
+    t = model.flight_table.grouped
+    return HSVPlant(kernel_array(model.params), TermTable(
+        kernel_array(t.poly), kernel_array(t.degree_count, np.int64),
+        kernel_array(t.channel, np.int64), kernel_array(t.index, np.int64)))
 
 
 @dataclass(frozen=True)
-class Simulator(BatchRunner):
-    """Plant + LQR + faults + uncertainty (+ noise) + observers.
+class Simulator(ClosedLoopRunner):
+    """The nonlinear HSV of eqs. (1)-(3) + LQR + faults + uncertainty (+ noise) + observers.
 
     Attributes
     ----------
@@ -118,32 +486,25 @@ class Simulator(BatchRunner):
     observers: tuple = ()
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
     bound: np.ndarray = field(default_factory=lambda: DEFAULT_BOUND.copy())
+    packed: PackedLoop = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        object.__setattr__(self, "K", _kernel_array(as_matrix("K", self.K, (N_INPUTS, N_STATES))))
-        object.__setattr__(self, "C", _kernel_array(as_matrix("C", self.C, (None, N_STATES))))
-        object.__setattr__(self, "D", _kernel_array(as_matrix("D", self.D, (N_STATES, None))))
         object.__setattr__(self, "observers", tuple(self.observers))
-        forms = []
-        for observer in self.observers:
-            if not isinstance(observer, Observer):
-                raise ValueError(f"{observer!r} is not an observer: it needs a name and "
-                                 f"observer_form()")
-            form = observer.observer_form()
-            self._check_form(form)
-            forms.append(form)
-        names = [f.name for f in forms]
-        if len(set(names)) != len(names):
-            raise ValueError(f"observer names must be unique, got {names}")
-        object.__setattr__(self, "_forms", tuple(forms))
-        object.__setattr__(self, "_packed", self._pack())
-        from ..design.smo import step_limit
+        object.__setattr__(self, "bound", np.asarray(self.bound, float))
+        lim = self.limits
+        packed = pack_loop(
+            hsv_plant(self.model), x_op=self.trim.x, u_op=self.trim.u, K=self.K, C=self.C,
+            D=self.D, bound=self.bound,
+            actuators=ActuatorRecord(float(lim.position), float(lim.position), float(lim.rate),
+                                     float(lim.time_constant)),
+            observers=self.observers, state_names=STATE_NAMES, input_names=INPUT_NAMES)
+        for name in ("K", "C", "D"):
+            object.__setattr__(self, name, getattr(packed.loop, name))
+        object.__setattr__(self, "packed", packed)
 
-        object.__setattr__(self, "_max_step",
-                           min([step_limit(f) for f in forms], default=np.inf))
-        # observers start from the first measurement: z(0) = Hz^+ (C^+ - Hy) y(0)
-        object.__setattr__(self, "_z0", tuple(
-            np.linalg.pinv(f.Hz) @ (np.linalg.pinv(f.C) - f.Hy) for f in forms))
+    @property
+    def bound_text(self) -> str:
+        return f"non-finite or a deviation beyond {self.bound.tolist()}"
 
     def with_model(self, model: HSVModel) -> Simulator:
         """The same loop and observers around another plant (a dispersed model of the same
@@ -153,272 +514,11 @@ class Simulator(BatchRunner):
         other = copy.copy(self)
         object.__setattr__(other, "model", model)
         if model.flight_table is self.model.flight_table:  # only the parameters differ
-            packed = {**self._packed, "plant_static": (
-                (_kernel_array(model.params),) + self._packed["plant_static"][1:])}
+            plant = self.packed.plant._replace(params=kernel_array(model.params))
         else:
-            packed = other._pack()
-        object.__setattr__(other, "_packed", packed)
+            plant = hsv_plant(model)
+        object.__setattr__(other, "packed", self.packed.with_plant(plant))
         return other
 
-    # ------------------------------------------------------------------ packing
-    def _check_form(self, form: ObserverForm) -> None:
-        p = self.C.shape[0]
-        nz = form.nz
-        expected = {"F": (nz, nz), "Bu": (nz, N_INPUTS), "Ky": (nz, p), "Gn": (nz, p),
-                    "Hz": (N_STATES, nz), "Hy": (N_STATES, p), "C": (p, N_STATES), "P2": (p, p)}
-        for name, shape in expected.items():
-            value = getattr(form, name)
-            if value.shape != shape:
-                raise ValueError(f"observer {form.name!r}: {name} must have shape {shape}, got "
-                                 f"{value.shape}")
-
-    def _pack(self):
-        t = self.model.flight_table
-        return {
-            "plant_static": tuple(_kernel_array(a) for a in (
-                self.model.params, t.poly, t.group_channel, t.group_index,
-                np.asarray(self.trim.x, float), np.asarray(self.trim.u, float), self.D)),
-            "obs": pack_observers(self._forms, N_STATES, N_INPUTS, self.C.shape[0]),
-        }
-
-    def _arrays(self, scenario: Scenario):
-        h = self.D.shape[1]
-        unc = scenario.uncertainty
-        if len(unc.amplitude) != h:
-            raise ValueError(f"scenario uncertainty has {len(unc.amplitude)} channels but D has "
-                             f"{h} columns")
-        plant = self._packed["plant_static"] + _scenario_arrays(unc)
-        lim = self.limits
-        faults = _scenario_arrays(scenario.faults) + (
-            float(lim.position), float(lim.rate), float(lim.time_constant))
-        ctrl = (self.K, self.C) + _scenario_arrays(scenario.maneuver)
-        return plant, faults, ctrl
-
-    def _noise(self, scenario: Scenario, steps: int) -> np.ndarray:
-        p = self.C.shape[0]
-        if scenario.noise_std is None:
-            return np.zeros((max(steps, 1), p))
-        std = np.asarray(scenario.noise_std, dtype=float)
-        if std.size != p:
-            raise ValueError(f"noise_std needs {p} entries (one per output), got {std.size}")
-        rng = np.random.default_rng(scenario.seed)
-        return rng.standard_normal((max(steps, 1), p)) * std
-
-    @property
-    def max_step(self) -> float:
-        """The largest step the observers allow (see :func:`smofdi.design.smo.step_limit`);
-        :meth:`run` shortens a scenario's ``dt`` to it."""
-        return self._max_step
-
-    def initial_state(self, scenario: Scenario) -> np.ndarray:
-        """Plant at trim + the scenario's deviation; observers start from the first
-        measurement (``x_hat(0) = C^+ y(0)``: measured states known, the others at trim)."""
-        deviation = np.asarray(scenario.initial_state, float)
-        parts = [np.asarray(self.trim.x, float) + deviation]
-        if self.limits.time_constant > 0:
-            parts.append(np.zeros(N_INPUTS))
-        y0 = self.C @ deviation
-        parts.extend(z0 @ y0 for z0 in self._z0)
-        return np.concatenate(parts)
-
-    # ------------------------------------------------------------------ running
-    def run(self, scenario: Scenario) -> SimulationResult:
-        """Integrate one scenario in the compiled kernel (``scenario.method``: RK4 or
-        DOP853)."""
-        t_grid = scenario.time_grid(self.max_step)
-        steps = t_grid.size - 1
-        if scenario.method == "rk4":
-            every = int(scenario.record_every)
-            count = steps // every + 2
-        else:
-            t_out = scenario.output_times(t_grid)
-            count = t_out.size
-        no = len(self._forms)
-        p = self.C.shape[0]
-        out_t = np.empty(count)
-        out_x = np.empty((count, N_STATES))
-        out_uc, out_u = np.empty((count, N_INPUTS)), np.empty((count, N_INPUTS))
-        out_y = np.empty((count, p))
-        out_xhat = np.empty((count, no, N_STATES))
-        out_nu, out_ey = np.empty((count, no, p)), np.empty((count, no, p))
-        outputs = (out_t, out_x, out_uc, out_u, out_y, out_xhat, out_nu, out_ey)
-        plant, faults, ctrl = self._arrays(scenario)
-        obs = self._packed["obs"] if no else None  # None compiles an observer-free loop
-        s0, noise = self.initial_state(scenario), self._noise(scenario, steps)
-        rows = RK4_ROWS if scenario.method == "rk4" else DOP853_ROWS
-        bufs = _scratch(p, self.D.shape[1], no, s0.size, rows)
-        if scenario.method == "rk4":
-            status, recorded, t_end = run_kernel(
-                t_grid, s0, noise, plant, faults, ctrl, obs, self.bound, every, bufs, *outputs)
-        else:
-            restart = scenario.restarts(t_grid)
-            status, recorded, t_end = run_kernel_dop853(
-                t_grid, restart, s0, noise, plant, faults, ctrl, obs, self.bound, t_out, bufs,
-                *outputs)
-        r = slice(0, recorded)
-        return self._result(scenario, out_t[r], out_x[r], out_y[r], out_uc[r], out_u[r],
-                            out_xhat[r], out_nu[r], out_ey[r], status, t_end)
-
-    def _result(self, scenario, t, x, y, uc, u, xhat, nu, ey, status, t_end):
-        return assemble_result(scenario, self._forms, t, x, self.trim.x, y, uc, u, xhat, nu, ey,
-                               status == STATUS_DIVERGED, t_end,
-                               f"non-finite or a deviation beyond {self.bound.tolist()}")
-
-    # ------------------------------------------------------------------ reference mode
-    def run_reference(self, scenario: Scenario, method: str = "Radau", rtol: float = 1e-10,
-                      atol: float = 1e-12, times: Sequence[float] | None = None
-                      ) -> SimulationResult:
-        """The same closed loop by ``scipy.integrate.solve_ivp`` at tight tolerance.
-
-        Built independently of the kernel: the plant is :meth:`HSVModel.dynamics`, the faults
-        act through their own ``effect`` methods, the integration restarts at every
-        breakpoint. Signals are reported at ``times`` (default: the engine's recorded grid).
-        """
-        model: HSVModel = self.model
-        x_trim, u_trim = np.asarray(self.trim.x, float), np.asarray(self.trim.u, float)
-        grid = scenario.time_grid(self.max_step)
-        noise = self._noise(scenario, grid.size - 1)
-        times = scenario.output_times(grid) if times is None else np.asarray(times, float)
-        lim = self.limits
-        unc = scenario.uncertainty
-        comps = scenario.maneuver.components
-        forms = self._forms
-        n_act = N_INPUTS if lim.time_constant > 0 else 0
-
-        def reference_state(t):
-            xref = np.zeros(N_STATES)
-            for c in comps:
-                dt = t - c.start
-                if dt < 0:
-                    continue
-                j = model.state_names.index(c.state)
-                if c.kind == "doublet":
-                    xref[j] += c.amplitude if dt < c.width else (-c.amplitude if dt < 2 * c.width
-                                                                 else 0.0)
-                else:
-                    xref[j] += c.amplitude * math.sin(2 * math.pi * c.frequency * dt)
-            return xref
-
-        def signals(t, tm, s):
-            x = s[:N_STATES]
-            xt = x - x_trim
-            uc = -self.K @ (xt - reference_state(t))
-            position = s[N_STATES:N_STATES + n_act] if n_act else uc
-            lam, f = np.ones(N_INPUTS), np.zeros(N_INPUTS)
-            for fault in scenario.faults:
-                if fault.active(tm):
-                    i = fault.actuator - 1
-                    lam[i], f[i] = fault.apply(lam[i], f[i], t, u_trim[i], lim.position)
-            u_abs = np.clip(u_trim + lam * position + f, -lim.position, lim.position)
-            k = min(np.searchsorted(grid, tm, side="right") - 1, noise.shape[0] - 1)
-            y = self.C @ xt + noise[k]
-            return xt, uc, u_abs, y
-
-        def rhs(t, s, tm):
-            xt, uc, u_abs, y = signals(t, tm, s)
-            eta = np.array(unc.amplitude) * np.sin(np.array(unc.frequency) * t
-                                                   + np.array(unc.phase))
-            parts = [model.dynamics(t, s[:N_STATES], u_abs) + self.D @ eta]
-            if n_act:
-                a = s[N_STATES:N_STATES + n_act]
-                parts.append(np.clip((uc - a) / lim.time_constant, -lim.rate, lim.rate))
-            offset = N_STATES + n_act
-            for form in forms:
-                z = s[offset:offset + form.nz]
-                parts.append(_observer_derivative(form, z, uc, y))
-                offset += form.nz
-            return np.concatenate(parts)
-
-        # Integration pieces: between breakpoints, and between noise samples when there is
-        # noise (it is held constant over each engine step).
-        cuts = grid if scenario.noise_std is not None else scenario.breakpoints()
-        s = self.initial_state(scenario)
-        pieces_t, pieces_s = [], []
-        status, t_end = Status.COMPLETED, float(grid[-1])
-        for a, b in zip(cuts[:-1], cuts[1:], strict=True):
-            tm = 0.5 * (a + b)
-            inside = times[(times >= a) & (times < b)] if b < grid[-1] else \
-                times[(times >= a) & (times <= b)]
-            solution = solve_ivp(rhs, (a, b), s, method=method, rtol=rtol, atol=atol,
-                                 dense_output=True, args=(tm,))
-            if solution.status < 0 or not np.all(np.isfinite(solution.y[:, -1])):
-                status, t_end = Status.DIVERGED, float(solution.t[-1])
-                break
-            if inside.size:
-                pieces_t.append(inside)
-                pieces_s.append(solution.sol(inside).T)
-            s = solution.y[:, -1]
-            if np.any(np.abs(s[:N_STATES] - x_trim) > self.bound):
-                status, t_end = Status.DIVERGED, float(b)
-                break
-        t = np.concatenate(pieces_t) if pieces_t else np.zeros(0)
-        S = np.concatenate(pieces_s) if pieces_s else np.zeros((0, s.size))
-        rows = [signals(ti, _midpoint(grid, ti), si) for ti, si in zip(t, S, strict=True)]
-        uc = np.array([r[1] for r in rows]).reshape(-1, N_INPUTS)
-        u = np.array([r[2] - u_trim for r in rows]).reshape(-1, N_INPUTS)
-        y = np.array([r[3] for r in rows]).reshape(-1, self.C.shape[0])
-        no, p = len(forms), self.C.shape[0]
-        xhat, nu, ey = np.zeros((t.size, no, N_STATES)), np.zeros((t.size, no, p)), \
-            np.zeros((t.size, no, p))
-        offset = N_STATES + n_act
-        for o, form in enumerate(forms):
-            for k in range(t.size):
-                z = S[k, offset:offset + form.nz]
-                xhat[k, o], ey[k, o], nu[k, o] = _observer_outputs(form, z, y[k])
-            offset += form.nz
-        code = STATUS_DIVERGED if status is Status.DIVERGED else 0
-        return self._result(scenario, t, S[:, :N_STATES], y, uc, u, xhat, nu, ey, code, t_end)
-
-
-_THREAD = threading.local()
-
-
-@functools.lru_cache(maxsize=4096)
-def _scenario_arrays(part) -> tuple:
-    """Kernel arrays of a frozen scenario part (uncertainty, faults or manoeuvre), built once
-    per distinct value: campaigns repeat the same few."""
-    if isinstance(part, Uncertainty):
-        return (np.array(part.amplitude), np.array(part.frequency), np.array(part.phase))
-    if isinstance(part, tuple):
-        fa = fault_arrays(part)
-        return (fa["kind"], fa["actuator"], fa["start"], fa["end"], fa["p1"], fa["p2"])
-    return part.arrays()
-
-
-def _kernel_array(a: np.ndarray) -> np.ndarray:
-    """``a`` as a writeable C-contiguous array (a copy only when needed): numba compiles a
-    kernel per array type, and read-only is a type of its own, so every run must pass the
-    same kind (a read-only gain would cost a second ~40 s compile)."""
-    return np.require(a, requirements=["C", "W"])
-
-
-def _scratch(p: int, h: int, no: int, ns: int, rows: int) -> tuple:
-    """This thread's kernel buffers for these sizes (the kernels overwrite them each run)."""
-    cache = getattr(_THREAD, "buffers", None)
-    if cache is None:
-        cache = _THREAD.buffers = {}
-    key = (p, h, no, ns, rows)
-    if key not in cache:
-        cache[key] = buffers(N_STATES, N_INPUTS, p, h, no, ns, rows)
-    return cache[key]
-
-
-def _midpoint(grid: np.ndarray, t: float) -> float:
-    """Midpoint of the step a sample at ``t`` belongs to: the one it starts, within the
-    kernels' tolerance of 1e-9 steps (``t`` may be off a step time by rounding)."""
-    tolerance = 1e-9 * np.min(np.diff(grid))
-    k = min(max(np.searchsorted(grid, t + tolerance, side="right") - 1, 0), grid.size - 2)
-    return 0.5 * (grid[k] + grid[k + 1])
-
-
-def _observer_outputs(form: ObserverForm, z, y):
-    xhat = form.Hz @ z + form.Hy @ y
-    e_y = y - form.C @ xhat
-    w = form.P2 @ e_y
-    nu = form.rho * w / (np.linalg.norm(w) + form.sigma) if form.rho > 0 else np.zeros_like(w)
-    return xhat, e_y, nu
-
-
-def _observer_derivative(form: ObserverForm, z, uc, y):
-    _, _, nu = _observer_outputs(form, z, y)
-    return form.F @ z + form.Bu @ uc + form.Ky @ y + form.Gn @ nu
+    def dynamics(self, t, x, u):
+        return self.model.dynamics(t, x, u)

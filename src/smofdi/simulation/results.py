@@ -8,9 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..models.hsv import INPUT_NAMES, STATE_NAMES
-
-__all__ = ["Status", "ObserverResult", "SimulationResult", "assemble_result"]
+__all__ = ["Status", "ObserverResult", "SimulationResult"]
 
 
 class Status(StrEnum):
@@ -47,16 +45,19 @@ class SimulationResult:
     Attributes
     ----------
     t : (T,)  time [s]
-    x : (T, 6)  plant state (absolute)
-    x_trim : (6,)  trim state; ``x - x_trim`` is the deviation the observers estimate
+    x : (T, n)  plant state (absolute)
+    x_trim : (n,)  the operating point (trim state; zeros for a plant in deviations);
+        ``x - x_trim`` is the deviation the observers estimate
     y : (T, p)  measurement (deviation, with noise)
-    u_c : (T, 4)  LQR command (deviation)
-    u : (T, 4)  applied deflection (deviation, after faults and limits), eq. (5)
+    u_c : (T, m)  LQR command (deviation)
+    u : (T, m)  applied input (deviation, after faults and limits), eq. (5)
     fault_active : (T, F) bool  one column per fault of the scenario
     observers : dict name -> ObserverResult
     status : Status
     message : str
     t_end : float  time the run reached (where it diverged, for ``diverged``)
+    scenario : the Scenario that was run
+    state_names, input_names : names of the plant's states and inputs
     """
 
     t: np.ndarray
@@ -71,6 +72,8 @@ class SimulationResult:
     message: str
     t_end: float
     scenario: object = field(default=None, repr=False)
+    state_names: tuple[str, ...] = ()
+    input_names: tuple[str, ...] = ()
 
     @property
     def x_deviation(self) -> np.ndarray:
@@ -86,17 +89,19 @@ class SimulationResult:
         import pandas as pd
 
         columns: dict[str, np.ndarray] = {}
-        for j, name in enumerate(STATE_NAMES):
+        states = self.state_names or tuple(f"x{j + 1}" for j in range(self.x.shape[1]))
+        inputs = self.input_names or tuple(f"u{i + 1}" for i in range(self.u.shape[1]))
+        for j, name in enumerate(states):
             columns[name] = self.x[:, j]
         for j in range(self.y.shape[1]):
             columns[f"y_{j + 1}"] = self.y[:, j]
-        for j, name in enumerate(INPUT_NAMES):
+        for j, name in enumerate(inputs):
             columns[f"u_c_{name}"] = self.u_c[:, j]
             columns[f"u_{name}"] = self.u[:, j]
         for k in range(self.fault_active.shape[1]):
             columns[f"fault_{k + 1}_active"] = self.fault_active[:, k]
         for name, obs in self.observers.items():
-            for j, state in enumerate(STATE_NAMES):
+            for j, state in enumerate(states):
                 columns[f"{name}.xhat_{state}"] = obs.xhat[:, j]
             for j in range(obs.e_y.shape[1]):
                 columns[f"{name}.e_y_{j + 1}"] = obs.e_y[:, j]
@@ -133,24 +138,3 @@ class SimulationResult:
         if signals == "inputs":
             return plot_inputs(self, ax=ax)
         raise ValueError(f"signals must be 'states' or 'inputs', got {signals!r}")
-
-
-def assemble_result(scenario, forms, t, x, x_trim, y, u_c, u, xhat, nu, e_y, diverged: bool,
-                    t_end: float, bound_text: str) -> SimulationResult:
-    """A :class:`SimulationResult` from the kernels' stacked outputs (``xhat, nu, e_y`` are
-    ``(T, observers, .)``); ``bound_text`` describes the divergence bound for the message."""
-    observers = {}
-    for o, form in enumerate(forms):
-        estimate = nu[:, o] @ form.W.T if form.W is not None else None
-        observers[form.name] = ObserverResult(form.name, xhat[:, o], e_y[:, o], nu[:, o],
-                                              estimate)
-    starts = np.array([f.start for f in scenario.faults])
-    ends = np.array([f.end for f in scenario.faults])
-    active = (t[:, None] >= starts) & (t[:, None] < ends)  # (T, faults)
-    if diverged:
-        status = Status.DIVERGED
-        message = f"state left the bound ({bound_text}) at t = {t_end:.4g} s"
-    else:
-        status, message = Status.COMPLETED, ""
-    return SimulationResult(t, x, np.asarray(x_trim, float), y, u_c, u, active, observers,
-                            status, message, float(t_end), scenario)

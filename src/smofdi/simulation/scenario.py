@@ -11,13 +11,13 @@ import numba
 import numpy as np
 
 from ..faults import Fault
-from ..models.hsv import STATE_NAMES
 
 __all__ = ["Scenario", "Uncertainty", "ManeuverComponent", "Maneuver", "MANEUVERS",
            "maneuver"]
 
+#: manoeuvre component codes read by the compiled loop
 DOUBLET, SINE = 0, 1
-#: integration methods of the simulation engine
+#: integration methods of the simulation engine (tableaus of smofdi.simulation.tableaus)
 METHODS = ("rk4", "dop853")
 
 
@@ -49,7 +49,8 @@ class Uncertainty:
 
 @dataclass(frozen=True)
 class ManeuverComponent:
-    """One reference signal on a state deviation tracked by the LQR loop.
+    """One reference signal on a state deviation tracked by the LQR loop; ``state`` is the
+    name of a plant state (checked by the simulator that runs it).
 
     ``kind="doublet"``: ``+amplitude`` on ``[start, start+width)``, ``-amplitude`` on the next
     ``width``; ``kind="sine"``: ``amplitude sin(2 pi frequency (t - start))`` for ``t >= start``.
@@ -65,8 +66,8 @@ class ManeuverComponent:
     def __post_init__(self):
         if self.kind not in ("doublet", "sine"):
             raise ValueError(f"manoeuvre kind must be 'doublet' or 'sine', got {self.kind!r}")
-        if self.state not in STATE_NAMES:
-            raise ValueError(f"manoeuvre state {self.state!r} unknown; states: {STATE_NAMES}")
+        if not isinstance(self.state, str) or not self.state:
+            raise ValueError(f"manoeuvre state must be a state name, got {self.state!r}")
         for name in ("amplitude", "start", "width", "frequency"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"manoeuvre {name} must be finite")
@@ -87,11 +88,13 @@ class Maneuver:
     name: str
     components: tuple[ManeuverComponent, ...] = ()
 
-    def arrays(self) -> tuple[np.ndarray, ...]:
+    def arrays(self, state_names: tuple[str, ...]) -> tuple[np.ndarray, ...]:
+        """Kind codes, state indices into ``state_names``, amplitudes, starts, and widths or
+        frequencies, one entry per component."""
         c = self.components
         return (
             np.array([DOUBLET if k.kind == "doublet" else SINE for k in c], dtype=np.int64),
-            np.array([STATE_NAMES.index(k.state) for k in c], dtype=np.int64),
+            np.array([state_names.index(k.state) for k in c], dtype=np.int64),
             np.array([k.amplitude for k in c], dtype=float),
             np.array([k.start for k in c], dtype=float),
             np.array([k.width if k.kind == "doublet" else k.frequency for k in c], dtype=float),
@@ -161,7 +164,8 @@ class Scenario:
     dt : float  largest integration step [s]; steps land exactly on fault and manoeuvre times,
         and a simulator shortens it to its observers' chattering-free step
     faults : tuple of Fault
-    initial_state : (6,) deviation of the plant from trim at t = 0
+    initial_state : (n,) or None  deviation of the plant from its operating point at t = 0
+        (``None``: none; the simulator checks the length against its plant)
     uncertainty : Uncertainty  (through the simulator's D matrix)
     noise_std : (p,) or None  standard deviation of white measurement noise, held per step
     seed : int  seed of the noise generator
@@ -179,7 +183,7 @@ class Scenario:
     duration: float = 20.0
     dt: float = 0.005
     faults: tuple[Fault, ...] = ()
-    initial_state: tuple[float, ...] = (0.0,) * 6
+    initial_state: tuple[float, ...] | None = None
     uncertainty: Uncertainty = field(default_factory=Uncertainty)
     noise_std: tuple[float, ...] | None = None
     seed: int = 0
@@ -198,10 +202,16 @@ class Scenario:
         for fault in self.faults:
             if not isinstance(fault, Fault):
                 raise ValueError(f"faults must be Fault objects, got {fault!r}")
-        x0 = tuple(float(v) for v in self.initial_state)
-        if len(x0) != 6 or not all(math.isfinite(v) for v in x0):
-            raise ValueError(f"initial_state must be 6 finite numbers, got {self.initial_state}")
-        object.__setattr__(self, "initial_state", x0)
+        if self.initial_state is not None:
+            try:
+                x0 = tuple(float(v) for v in self.initial_state)
+            except (TypeError, ValueError):
+                raise ValueError(f"initial_state must be a sequence of finite numbers, got "
+                                 f"{self.initial_state!r}") from None
+            if not x0 or not all(math.isfinite(v) for v in x0):
+                raise ValueError(f"initial_state must be finite numbers, got "
+                                 f"{self.initial_state}")
+            object.__setattr__(self, "initial_state", x0)
         if self.noise_std is not None:
             std = tuple(float(v) for v in self.noise_std)
             if not all(math.isfinite(v) and v >= 0 for v in std):

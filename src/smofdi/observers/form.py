@@ -20,7 +20,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["ObserverForm", "Observer", "pack_observers"]
+__all__ = ["ObserverForm", "Observer", "step_limit"]
 
 
 @dataclass(frozen=True)
@@ -72,23 +72,20 @@ class Observer(Protocol):
     def observer_form(self) -> ObserverForm: ...
 
 
-def pack_observers(forms, n: int, m: int, p: int) -> tuple:
-    """The observers' matrices stacked (zero-padded to the largest ``nz``) in the tuple
-    layout the compiled kernels read: ``(F, Bu, Ky, Gn, Hz, Hy, Ez, Ey, P2, rho, sigma, nz)``
-    with ``Ez = C Hz`` and ``Ey = I - C Hy``, so that ``e_y = Ey y - Ez z`` without xhat."""
-    no = len(forms)
-    nz = max([f.nz for f in forms], default=1)
-    F = np.zeros((no, nz, nz))
-    Bu = np.zeros((no, nz, m))
-    Ky, Gn = np.zeros((no, nz, p)), np.zeros((no, nz, p))
-    Hz, Hy = np.zeros((no, n, nz)), np.zeros((no, n, p))
-    Ez, Ey, P2 = np.zeros((no, p, nz)), np.zeros((no, p, p)), np.zeros((no, p, p))
-    for o, f in enumerate(forms):
-        k = f.nz
-        F[o, :k, :k], Bu[o, :k], Ky[o, :k], Gn[o, :k] = f.F, f.Bu, f.Ky, f.Gn
-        Hz[o, :, :k], Hy[o], P2[o] = f.Hz, f.Hy, f.P2
-        Ez[o, :, :k], Ey[o] = f.C @ f.Hz, np.eye(p) - f.C @ f.Hy
-    rho = np.array([f.rho for f in forms], dtype=float)
-    sigma = np.array([max(f.sigma, 1e-300) for f in forms], dtype=float)
-    return (F, Bu, Ky, Gn, Hz, Hy, Ez, Ey, P2, rho, sigma,
-            np.array([f.nz for f in forms], dtype=np.int64))
+def step_limit(form: ObserverForm) -> float:
+    """Step rule against chattering: ``dt <= 2 / |lambda|_max`` of the observer's linear part
+    inside the boundary layer, ``F - (rho/sigma) G_n P2 C H_z`` (so ``dt`` scales with
+    ``sigma / rho``).
+
+    Inside the layer the injection is linear with gain ``rho / sigma``. RK4's amplification
+    factor ``R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24`` is positive for every real ``z`` but
+    exceeds 1 in modulus past ``z = -2.785``: a longer step makes the layer unstable, the
+    output error leaves it, and the saturated injection then switches from step to step
+    (numerical chattering) or the discrete loop settles on a spurious equilibrium with a wrong
+    reconstruction. ``|z| <= 2`` keeps every eigenvalue of the closed left half-plane inside
+    the stability region (``|R(z)| <= 0.75`` on the half-circle ``|z| = 2``) and, for the real
+    ones of a sliding mode observer, ``R(z)`` in ``[1/3, 1)``: a monotone, chatter-free decay.
+    Outside the layer the unit-vector injection has the smaller gain ``rho / ||P2 e_y||``.
+    """
+    stiffness = form.stiffness()
+    return 2.0 / stiffness if stiffness > 0 else np.inf

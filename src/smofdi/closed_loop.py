@@ -1,7 +1,8 @@
-"""The paper's pipeline in one call: plant -> trim -> linearisation -> LQR (-> observers).
+"""The closed loop of the paper in one call: plant -> trim -> linearisation -> LQR.
 
-``closed_loop()`` builds the objects every later stage needs, so that scripts, the command
-line and the paper study assemble the same system the same way.
+``closed_loop()`` builds the objects every later stage needs (the observers are added by
+:meth:`ClosedLoop.simulator`), so that scripts, the command line, campaigns and the paper
+study assemble the same system the same way.
 """
 
 from __future__ import annotations

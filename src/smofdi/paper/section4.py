@@ -1,4 +1,4 @@
-"""The Section 4 study, run on two models side by side.
+"""The Section 4 experiments of the paper, run on two models side by side.
 
 * ``own``: the project's nonlinear HSV (winged-cone data), its design recomputed from the
   method: trim, linearisation, LQR, SMO detector and isolation bank, calibrated threshold.
@@ -12,19 +12,19 @@ PLOE of 20/40/60/80 % on input 2 over 5-10 s, plus the same PLOE cases under exc
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from tqdm import tqdm
 
+from ..closed_loop import ClosedLoop, closed_loop
 from ..design.lqr import design_lqr
-from ..detection.scheme import DetectorSettings, FDIScheme, build_scheme
+from ..detection.calibration import calibrate, calibration_scenarios
+from ..detection.scheme import DetectorSettings, FDIScheme, build_detectors, build_scheme
 from ..faults import PLOE, Stuck
 from ..models.linear_system import load_linear_system
-from ..pipeline import ClosedLoop, closed_loop
 from ..simulation import LinearLoop, Scenario
-from ..study import random_initial_state
 
 __all__ = ["CASES", "Case", "ModelStudy", "run_study", "PAPER_INITIAL_STATE"]
 
@@ -106,11 +106,6 @@ class ModelStudy:
         return rows
 
 
-def _progress(step: int, total: int, message: str, quiet: bool) -> None:
-    if not quiet:
-        print(f"[{step:2d}/{total}] {message}", file=sys.stderr, flush=True)
-
-
 def _run_cases(study: ModelStudy, duration: float, dt: float, tick) -> None:
     for case in CASES:
         if case.maneuver not in study.schemes:
@@ -134,26 +129,26 @@ def _calibrate(study: ModelStudy, scheme: FDIScheme, make_runner, runs: int, dur
     fault-free runs."""
     extra = [o for d in (baselines or {}).values() for o in d.observers()]
     for k, maneuver in enumerate(maneuvers):
-        runner = make_runner(scheme, extra if maneuver == "none" else [])
-        rng = np.random.default_rng(seed + k)
-        calibration = runner.run_batch([
-            Scenario(duration=duration, dt=dt, initial_state=random_initial_state(rng),
-                     maneuver=maneuver) for _ in range(runs)])
-        study.schemes[maneuver] = scheme.calibrate(calibration)
+        with_baselines = maneuver == "none" and bool(baselines)
+        runner = make_runner(scheme, extra if with_baselines else [])
+        scenarios = calibration_scenarios(runs, np.random.default_rng(seed + k),
+                                          duration=duration, dt=dt, maneuver=maneuver)
+        detectors = {"smo": scheme, **(baselines if with_baselines else {})}
+        calibrated = calibrate(detectors, runner, scenarios)
+        study.schemes[maneuver] = calibrated.pop("smo")
         study.runners[maneuver] = runner
-        if maneuver == "none" and baselines:
-            study.baselines = {name: d.calibrate(calibration) for name, d in baselines.items()}
+        if with_baselines:
+            study.baselines = calibrated
 
 
 def run_study(duration: float = 20.0, calibration_runs: int = 40, seed: int = 2022,
               dt: float = 0.01, quiet: bool = False) -> dict[str, ModelStudy]:
     """Run both models' studies; returns ``{"own": ..., "paper-linear": ...}``."""
-    total = 6
-    step = [0]
+    bar = tqdm(total=6, unit="step", desc="paper", disable=quiet, dynamic_ncols=True)
 
     def tick(message):
-        step[0] += 1
-        _progress(step[0], total, message, quiet)
+        bar.set_postfix_str(message, refresh=False)
+        bar.update(1)
 
     start = time.perf_counter()
     maneuvers = ("none", "sines", "doublet")
@@ -162,9 +157,7 @@ def run_study(duration: float = 20.0, calibration_runs: int = 40, seed: int = 20
     own = ModelStudy("own", "nonlinear HSV, winged-cone coefficients, design recomputed")
     own.loop, own.linear, own.lqr = loop, loop.linear, loop.lqr
     tick(f"own model: trimmed (residual {loop.trim.residual:.1e}), linearised, LQR designed")
-    from ..campaigns.compare import build_detectors
-
-    detectors = build_detectors(loop)
+    detectors = build_detectors(loop.linear)
     scheme = detectors.pop("smo")
     _calibrate(own, scheme, lambda s, extra: loop.simulator(observers=s.observers() + extra),
                calibration_runs, duration, dt, seed, maneuvers, baselines=detectors)
@@ -200,6 +193,7 @@ def run_study(duration: float = 20.0, calibration_runs: int = 40, seed: int = 20
                ("none",))
     tick("paper-linear: threshold calibrated")
     _run_cases(paper, duration, dt, tick)
+    bar.close()
     elapsed = time.perf_counter() - start
     own.notes.append(f"study wall time {elapsed:.1f} s")
     return {"own": own, "paper-linear": paper}

@@ -9,7 +9,8 @@
   ``F = T A - K1 C``, ``K = K1 + F H``; its output error is decoupled from the unknown input
   ``E d`` (here the uncertainty ``D eta``).
 
-Each returns a :class:`LinearObserver` that plugs into the simulation engines.
+Each returns a :class:`LinearObserver` that plugs into the simulation engines, and accepts
+a ``control.StateSpace`` in place of the matrices (its ``eta*`` inputs are ``D`` / ``E``).
 """
 
 from __future__ import annotations
@@ -20,9 +21,9 @@ import control
 import numpy as np
 from scipy.signal import place_poles
 
-from .._validation import as_matrix
 from ..errors import DesignError
-from .base import ObserverForm
+from ..models.linear_system import system_matrices
+from ..observers.form import ObserverForm
 
 __all__ = ["LinearObserver", "luenberger", "kalman", "unknown_input_observer",
            "default_poles"]
@@ -50,10 +51,13 @@ def default_poles(n: int, fastest: float = 6.0) -> np.ndarray:
     return -np.linspace(1.0, fastest, n)
 
 
-def _check(A, B, C):
-    A = as_matrix("A", A)
-    n = A.shape[0]
-    return A, as_matrix("B", B, (n, None)), as_matrix("C", C, (None, n))
+def _check(A, B, C, D=None, what: str = "D"):
+    """The matrices, from ``(A, B, C[, D])`` or a ``control.StateSpace`` as ``A``."""
+    try:
+        A, B, C, D = system_matrices(A, B, C, D)
+    except ValueError as exc:
+        raise DesignError(str(exc)) from None
+    return A, B, C, D
 
 
 def _form(name, F, Bu, Ky, Hy, C) -> ObserverForm:
@@ -62,9 +66,9 @@ def _form(name, F, Bu, Ky, Hy, C) -> ObserverForm:
                         P2=np.eye(p), rho=0.0, sigma=1.0, W=None, name=name)
 
 
-def luenberger(A, B, C, poles=None, name: str = "luenberger") -> LinearObserver:
+def luenberger(A, B=None, C=None, poles=None, name: str = "luenberger") -> LinearObserver:
     """Pole-placement observer; ``poles`` default :func:`default_poles`."""
-    A, B, C = _check(A, B, C)
+    A, B, C, _ = _check(A, B, C)
     n, p = A.shape[0], C.shape[0]
     poles = default_poles(n) if poles is None else np.asarray(poles)
     try:
@@ -75,12 +79,13 @@ def luenberger(A, B, C, poles=None, name: str = "luenberger") -> LinearObserver:
                           poles)
 
 
-def kalman(A, B, C, D, process_noise=1.0, measurement_noise=1e-6, name: str = "kalman"
-           ) -> LinearObserver:
+def kalman(A, B=None, C=None, D=None, process_noise=1.0, measurement_noise=1e-6,
+           name: str = "kalman") -> LinearObserver:
     """Steady-state Kalman filter: process noise of intensity ``process_noise`` through ``D``,
     white measurement noise of intensity ``measurement_noise`` on each output."""
-    A, B, C = _check(A, B, C)
-    D = as_matrix("D", D, (A.shape[0], None))
+    A, B, C, D = _check(A, B, C, D)
+    if D.shape[1] == 0:
+        raise DesignError("the Kalman filter needs the process-noise distribution D")
     Qn = np.atleast_2d(process_noise) * np.eye(D.shape[1])
     Rn = np.atleast_2d(measurement_noise) * np.eye(C.shape[0])
     try:
@@ -93,12 +98,14 @@ def kalman(A, B, C, D, process_noise=1.0, measurement_noise=1e-6, name: str = "k
                           np.asarray(poles))
 
 
-def unknown_input_observer(A, B, C, E, poles=None, name: str = "uio") -> LinearObserver:
+def unknown_input_observer(A, B=None, C=None, E=None, poles=None, name: str = "uio"
+                           ) -> LinearObserver:
     """Full-order UIO decoupled from ``E d`` (Chen & Patton); needs ``rank(CE) = rank(E)`` and
-    a detectable ``(T A, C)``."""
-    A, B, C = _check(A, B, C)
+    a detectable ``(T A, C)``. With a ``control.StateSpace`` its ``eta*`` inputs are ``E``."""
+    A, B, C, E = _check(A, B, C, E)
     n = A.shape[0]
-    E = as_matrix("E", E, (n, None))
+    if E.shape[1] == 0:
+        raise DesignError("the unknown-input observer needs the unknown-input matrix E")
     CE = C @ E
     if np.linalg.matrix_rank(CE) < np.linalg.matrix_rank(E):
         raise DesignError("UIO needs rank(CE) = rank(E): the unknown input must show in y")

@@ -1,0 +1,63 @@
+"""The random draws of one campaign run and the scenario and plant they make.
+
+Each run is a pure function of the campaign file and its run number: its draws come from
+``numpy.random.default_rng([seed, run])``, so any worker can compute any run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..faults import PLOE, Bias, Stuck
+from ..simulation import Scenario, Simulator, Uncertainty
+from .config import CampaignConfig
+
+__all__ = ["draw_run", "scenario_for", "simulator_for"]
+
+
+def draw_run(config: CampaignConfig, run: int) -> dict:
+    """The parameters of run ``run``: fault, onset, initial state, dispersions."""
+    rng = np.random.default_rng([config.seed, run])
+    spec: dict = {"run": run, "kind": "none", "actuator": 0, "size": np.nan, "onset": np.nan}
+    if rng.random() >= config.fault_free_fraction:
+        kind = config.kinds[rng.integers(len(config.kinds))]
+        values = {"stuck": config.stuck_values, "ploe": config.ploe_effectiveness,
+                  "bias": config.bias_values}[kind]
+        onset = (rng.uniform(*config.onset[:2]) if config.onset_range
+                 else config.onset[rng.integers(len(config.onset))])
+        spec.update(kind=kind, actuator=int(config.actuators[rng.integers(len(config.actuators))]),
+                    size=float(values[rng.integers(len(values))]), onset=float(onset))
+    x0 = rng.normal(0.0, 1.0, 6) * np.array(config.initial_state_std)
+    spec.update({f"x0_{j}": float(v) for j, v in enumerate(x0)})
+    spec["eta_amplitude"] = float(rng.uniform(*config.eta_amplitude))
+    spec["mass_scale"] = float(rng.uniform(*config.mass_scale))
+    spec["noise_seed"] = int(rng.integers(2**31))
+    return spec
+
+
+def scenario_for(config: CampaignConfig, spec: dict) -> Scenario:
+    """The scenario of a drawn run."""
+    faults = ()
+    if spec["kind"] != "none":
+        start, end = spec["onset"], min(spec["onset"] + config.fault_duration, config.duration)
+        make = {"stuck": lambda: Stuck(spec["actuator"], start, end, value=spec["size"]),
+                "ploe": lambda: PLOE(spec["actuator"], start, end, effectiveness=spec["size"]),
+                "bias": lambda: Bias(spec["actuator"], start, end, value=spec["size"])}
+        faults = (make[spec["kind"]](),)
+    return Scenario(duration=config.duration, dt=config.dt, faults=faults,
+                    initial_state=tuple(spec[f"x0_{j}"] for j in range(6)),
+                    uncertainty=Uncertainty((spec["eta_amplitude"],), (1.0,), (0.0,)),
+                    noise_std=config.noise_std, seed=spec["noise_seed"],
+                    maneuver=config.maneuver, record_every=1, label=f"run {spec['run']}")
+
+
+def simulator_for(spec: dict, nominal: Simulator) -> Simulator:
+    """The plant of a drawn run: the nominal one, or with its mass dispersed (the controller
+    and the observers stay nominal)."""
+    if spec["mass_scale"] == 1.0:
+        return nominal
+    model = nominal.model
+    vehicle = replace(model.vehicle, mass=model.vehicle.mass * spec["mass_scale"])
+    return nominal.with_model(model.with_vehicle(vehicle))

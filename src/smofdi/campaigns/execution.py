@@ -1,0 +1,60 @@
+"""Executing campaign runs: one run to one row of results, a chunk of runs on threads.
+
+A failing run is recorded (status ``failed`` and the reason), never fatal to the campaign.
+"""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from ..detection.decision import Threshold
+from .config import CampaignConfig
+from .context import context
+from .draws import draw_run, scenario_for, simulator_for
+
+__all__ = ["run_one", "execute_chunk"]
+
+
+def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
+    """The row of one drawn run: the draws, the run's status and the diagnosis."""
+    shared = context(config, threshold)
+    scheme = shared.scheme
+    row = dict(spec)
+    try:
+        scenario = scenario_for(config, spec)
+        result = simulator_for(spec, shared.simulator).run(scenario)
+        diagnosis = scheme.diagnose(result)
+        metrics = diagnosis.metrics(scenario.faults)
+        normalised = diagnosis.residual / diagnosis.threshold  # in units of the threshold
+        armed = result.t >= scheme.settings.arming_time
+        onset = spec["onset"] if spec["kind"] != "none" else np.inf
+        before = armed & (result.t < onset)
+        after = armed & (result.t >= onset) & (result.t <= onset + config.fault_duration)
+        iso, est = diagnosis.isolation, diagnosis.estimate
+        row.update(
+            status=result.status.value, message=result.message, t_end=result.t_end,
+            detected=diagnosis.detected, detection_time=diagnosis.detection_time,
+            delay=metrics.delay, false_alarm=metrics.false_alarm, missed=metrics.missed,
+            isolated_actuator=iso.actuator if iso else None,
+            isolation_confidence=iso.confidence if iso else None,
+            candidates=",".join(map(str, iso.candidates)) if iso else "",
+            correct_isolation=metrics.correct_isolation,
+            estimate_kind=est.kind if est else None, lambda_hat=est.lam if est else None,
+            offset_hat=est.offset if est else None, estimate_error=metrics.estimate_error,
+            peak_before=float(np.max(normalised[before])) if np.any(before) else 0.0,
+            peak_after=float(np.max(normalised[after])) if np.any(after) else 0.0)
+    except Exception as exc:  # a failing run is recorded, the campaign goes on
+        row.update(status="failed", message=f"{type(exc).__name__}: {exc}")
+    return row
+
+
+def execute_chunk(config: CampaignConfig, threshold: Threshold, runs, workers: int = 1
+                  ) -> list[dict]:
+    """Rows of the given runs (one per run), on ``workers`` threads."""
+    specs = [draw_run(config, int(r)) for r in runs]
+    if workers <= 1:
+        return [run_one(config, threshold, s) for s in specs]
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(lambda s: run_one(config, threshold, s), specs))

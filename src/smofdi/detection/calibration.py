@@ -1,0 +1,72 @@
+"""Threshold calibration on fault-free flights: the one place where the command line,
+campaigns, the observer comparison and the paper study calibrate their detectors.
+
+Every detector is calibrated on the same fault-free runs (random initial states, the given
+uncertainty, manoeuvre and noise), so that detectors compared against each other see the
+same flights, and each run's draws come from the caller's generator.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..simulation import Scenario, Uncertainty
+from .scheme import build_scheme
+
+__all__ = ["INITIAL_SPREAD", "random_initial_state", "calibration_scenarios", "calibrate",
+           "calibrated_scheme"]
+
+#: Standard deviation of the random initial deviations: rates 0.01 rad/s, angles 0.005 rad.
+INITIAL_SPREAD = (0.01, 0.01, 0.01, 0.005, 0.005, 0.005)
+
+
+def random_initial_state(rng: np.random.Generator, spread=INITIAL_SPREAD
+                         ) -> tuple[float, ...]:
+    """A random initial deviation from trim: normal with standard deviations ``spread``."""
+    spread = np.asarray(spread, float)
+    return tuple(rng.normal(0.0, 1.0, spread.size) * spread)
+
+
+def calibration_scenarios(runs: int, rng: np.random.Generator, *, duration: float = 20.0,
+                          dt: float = 0.01, maneuver: str = "none",
+                          uncertainty: Uncertainty | None = None, spread=INITIAL_SPREAD,
+                          noise_std=None) -> list[Scenario]:
+    """``runs`` fault-free scenarios with random initial states (and noise seeds) drawn
+    from ``rng``."""
+    if runs < 1:
+        raise ValueError(f"calibration needs at least one run, got {runs}")
+    uncertainty = uncertainty or Uncertainty()
+    scenarios = []
+    for _ in range(runs):
+        x0 = random_initial_state(rng, spread)
+        seed = int(rng.integers(2**31)) if noise_std is not None else 0
+        scenarios.append(Scenario(duration=duration, dt=dt, initial_state=x0,
+                                  uncertainty=uncertainty, maneuver=maneuver,
+                                  noise_std=noise_std, seed=seed))
+    return scenarios
+
+
+def calibrate(detectors: dict, runner, scenarios, *, false_alarm_rate: float = 0.01,
+              margin: float = 2.0, workers: int | None = None) -> dict:
+    """Every detector of ``detectors`` (name -> detector) calibrated on the fault-free
+    ``scenarios`` flown once by ``runner`` (which carries all their observers)."""
+    results = runner.run_batch(scenarios, workers=workers)
+    return {name: detector.calibrate(results, false_alarm_rate=false_alarm_rate, margin=margin)
+            for name, detector in detectors.items()}
+
+
+def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver: str = "none",
+                      duration: float = 20.0, uncertainty: Uncertainty | None = None,
+                      false_alarm_rate: float = 0.01, margin: float = 2.0, scheme=None,
+                      dt: float = 0.01, spread=INITIAL_SPREAD, noise_std=None):
+    """The FDI scheme of ``loop`` (a :class:`smofdi.closed_loop.ClosedLoop`), its threshold
+    calibrated on ``runs`` fault-free flights, and the simulator that carries its observers.
+    """
+    scheme = scheme or build_scheme(loop.linear)
+    simulator = loop.simulator(observers=scheme.observers())
+    scenarios = calibration_scenarios(runs, rng, duration=duration, dt=dt, maneuver=maneuver,
+                                      uncertainty=uncertainty, spread=spread,
+                                      noise_std=noise_std)
+    calibrated = calibrate({"scheme": scheme}, simulator, scenarios,
+                           false_alarm_rate=false_alarm_rate, margin=margin)
+    return calibrated["scheme"], simulator

@@ -1,0 +1,450 @@
+"""The one compiled stepping loop of every simulation: plant + LQR + faults + uncertainty +
+observers, integrated by any explicit Runge-Kutta tableau.
+
+:func:`integrate` runs one scenario: fixed steps on a given grid (landing on every fault and
+manoeuvre time), the stages of a :class:`~smofdi.simulation.tableaus.Tableau` (RK4, DOP853,
+...), samples recorded at the step starts or, for a method with a dense output, anywhere
+inside a step, and one divergence rule. The plant is a strategy resolved when the loop is
+compiled (:mod:`smofdi.simulation.plants`). Nothing here validates input:
+:mod:`smofdi.simulation.engine` does, once, before the call.
+
+The integrated state is ``s = [x (n), actuator positions (m, when modelled), z_1, z_2, ...]``
+and the closed loop, all signals deviations from the operating point ``(x_op, u_op)``:
+
+.. math::
+    u_c &= -K (x - x_{op} - x_{ref}(t)) + u_{ext}(t) \\\\
+    u &= \\operatorname{sat}(u_{op} + \\lambda(t) \\, a + f(t) + g(t)) - u_{op}
+        \\quad \\text{(eq. (5); } a = u_c \\text{ or the actuator position)} \\\\
+    \\dot x &= f_{plant}(x, u_{op} + u) + D \\eta(t), \\qquad y = C (x - x_{op}) + v_k
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numba.extending import overload
+
+from ..faults import KIND_BIAS, KIND_DRIFT, KIND_HARDOVER, KIND_OSCILLATORY, KIND_PLOE, KIND_STUCK
+from .plants import plant_derivative
+from .scenario import DOUBLET
+from .tableaus import TABLEAUS
+
+__all__ = ["integrate", "method_record", "METHOD_RECORDS", "STATUS_COMPLETED",
+           "STATUS_DIVERGED", "DERIVATIVE", "BOTH", "SIGNALS"]
+
+STATUS_COMPLETED = 0
+STATUS_DIVERGED = 1
+
+# what one evaluation of the closed loop computes (see closed_loop_rhs)
+DERIVATIVE, BOTH, SIGNALS = range(3)
+
+
+
+# An integration method is selected by the type of a small record, one record class per
+# tableau of TABLEAUS: integrate is compiled once per method with that tableau's
+# coefficients as constants (read from the tableau's data), as diffrax traces its tableaus.
+class RK4Method(NamedTuple):
+    """Selects the ``rk4`` tableau in :func:`integrate`."""
+
+    code: int = 0
+
+
+class DOP853Method(NamedTuple):
+    """Selects the ``dop853`` tableau in :func:`integrate`."""
+
+    code: int = 0
+
+
+#: name -> the record class of each method of TABLEAUS
+METHOD_RECORDS = {"rk4": RK4Method, "dop853": DOP853Method}
+
+
+def method_record(name: str):
+    """The record that selects method ``name`` in :func:`integrate`."""
+    return METHOD_RECORDS[name]()
+
+
+def tableau_of(method):  # pragma: no cover - compiled only
+    """``(A, b, c, P, stages, fsal)`` of the method record (compiled code only)."""
+    raise NotImplementedError("tableau_of runs inside compiled code")
+
+
+@overload(tableau_of, inline="always")
+def _tableau_of(method):  # pragma: no cover - compiled only
+    kind = getattr(method, "instance_class", None)
+    names = [name for name, record in METHOD_RECORDS.items() if kind is record]
+    if not names:
+        return None
+    t = TABLEAUS[names[0]]
+    A, b, c, P, stages, fsal = t.A, t.b, t.c, t.P, t.stages, t.fsal
+
+    def constants(method):
+        return A, b, c, P, stages, fsal
+    return constants
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def fault_effect(tm, t, faults, u_op, position, lam, f):  # pragma: no cover
+    """lambda (m) and f (m) of eq. (5) at time ``t``; windows are decided at the step
+    midpoint ``tm``."""
+    for i in range(lam.shape[0]):
+        lam[i] = 1.0
+        f[i] = 0.0
+    for k in range(faults.kind.shape[0]):
+        if tm < faults.start[k] or tm >= faults.end[k]:
+            continue
+        i = faults.actuator[k]
+        kind = faults.kind[k]
+        p1, p2 = faults.p1[k], faults.p2[k]
+        if kind == KIND_STUCK:  # eq. (6)
+            lam[i] = 0.0
+            f[i] = p1 - (u_op[i] if p2 > 0.5 else 0.0)
+        elif kind == KIND_PLOE:  # eq. (7)
+            lam[i] *= p1
+        elif kind == KIND_BIAS:
+            f[i] += p1
+        elif kind == KIND_DRIFT:
+            f[i] += p1 * (t - faults.start[k])
+        elif kind == KIND_HARDOVER:
+            lam[i] = 0.0
+            f[i] = p1 * position - u_op[i]
+        elif kind == KIND_OSCILLATORY:
+            f[i] += p1 * np.sin(2.0 * np.pi * p2 * (t - faults.start[k]))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def reference_state(t, reference, xref):  # pragma: no cover
+    """The manoeuvre's commanded state deviation ``x_ref(t)``."""
+    for j in range(xref.shape[0]):
+        xref[j] = 0.0
+    for k in range(reference.kind.shape[0]):
+        dt = t - reference.start[k]
+        if dt < 0.0:
+            continue
+        j = reference.state[k]
+        a, width = reference.amplitude[k], reference.parameter[k]
+        if reference.kind[k] == DOUBLET:
+            if dt < width:
+                xref[j] += a
+            elif dt < 2.0 * width:
+                xref[j] -= a
+        else:
+            xref[j] += a * np.sin(2.0 * np.pi * width * dt)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def observers_rhs(s, offset, uc, y, bank, ws, ds, signals, derivative, record
+                  ):  # pragma: no cover
+    """Derivatives of every observer's state (eqs. (10)-(11) in observer form) from
+    ``s[offset:]``, given the command ``uc`` and measurement ``y``; writes nu, e_y and, with
+    ``record``, xhat into ``signals``. With ``derivative`` false only the signals."""
+    ey, w, nu = ws.ey, ws.w, ws.nu
+    n = signals.xhat.shape[1]
+    m = uc.shape[0]
+    p = y.shape[0]
+    for o in range(bank.nz.shape[0]):
+        nz = bank.nz[o]
+        z = s[offset:offset + nz]
+        for r in range(p):  # e_y = y - C xhat = (I - C Hy) y - C Hz z
+            acc = 0.0
+            for q in range(p):
+                acc += bank.Ey[o, r, q] * y[q]
+            for q in range(nz):
+                acc -= bank.Ez[o, r, q] * z[q]
+            ey[r] = acc
+            signals.ey[o, r] = acc
+        if record:
+            for j in range(n):  # xhat = Hz z + Hy y
+                acc = 0.0
+                for q in range(nz):
+                    acc += bank.Hz[o, j, q] * z[q]
+                for r in range(p):
+                    acc += bank.Hy[o, j, r] * y[r]
+                signals.xhat[o, j] = acc
+        norm = 0.0
+        for r in range(p):
+            acc = 0.0
+            for q in range(p):
+                acc += bank.P2[o, r, q] * ey[q]
+            w[r] = acc
+            norm += acc * acc
+        norm = np.sqrt(norm)
+        rho, sigma = bank.rho[o], bank.sigma[o]
+        for r in range(p):  # eq. (11), boundary layer sigma
+            nu[r] = rho * w[r] / (norm + sigma) if rho > 0.0 else 0.0
+            signals.nu[o, r] = nu[r]
+        if not derivative:
+            offset += nz
+            continue
+        for q in range(nz):  # eq. (10) in observer form
+            acc = 0.0
+            for qq in range(nz):
+                acc += bank.F[o, q, qq] * z[qq]
+            for i in range(m):
+                acc += bank.Bu[o, q, i] * uc[i]
+            for r in range(p):
+                acc += bank.Ky[o, q, r] * y[r]
+            if rho > 0.0:
+                for r in range(p):
+                    acc += bank.Gn[o, q, r] * nu[r]
+            ds[offset + q] = acc
+        offset += nz
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank, ws, ds, signals,
+                mode):  # pragma: no cover
+    """The closed-loop derivative ``ds`` and the signals of one sample.
+
+    ``mode``: ``DERIVATIVE`` (a Runge-Kutta stage: signals only as far as the derivative
+    needs them), ``BOTH``, or ``SIGNALS`` (a recorded sample: no derivative). ``exo`` holds
+    the exogenous inputs ``[u, g, eta]`` at ``t`` (empty: none); ``bank`` is ``None`` for a
+    loop without observers, which compiles a specialisation without their code.
+    """
+    x_op, u_op, K, C, D = loop.x_op, loop.u_op, loop.K, loop.C, loop.D
+    xt, xref, uc, lam, f, u_abs = ws.xt, ws.xref, ws.uc, ws.lam, ws.f, ws.u_abs
+    n = x_op.shape[0]
+    m = u_op.shape[0]
+    h = D.shape[1]
+    has_exo = exo.shape[0] > 0
+    tau = actuators.time_constant
+    has_actuator = tau > 0.0
+    for j in range(n):
+        xt[j] = s[j] - x_op[j]
+    # the reference switches only between steps: evaluate it just inside the current step
+    reference_state(tm + (t - tm) * (1.0 - 1e-9), scenario.reference, xref)
+    for i in range(m):  # u_c = -K (x~ - x_ref) + u_ext
+        acc = exo[i] if has_exo else 0.0
+        for j in range(n):
+            acc -= K[i, j] * (xt[j] - xref[j])
+        uc[i] = acc
+    fault_effect(tm, t, scenario.faults, u_op, actuators.position, lam, f)
+    limit = actuators.saturation
+    for i in range(m):
+        if has_actuator:
+            a = s[n + i]
+            rate = (uc[i] - a) / tau
+            if rate > actuators.rate:
+                rate = actuators.rate
+            elif rate < -actuators.rate:
+                rate = -actuators.rate
+            ds[n + i] = rate
+            position = a
+        else:
+            position = uc[i]
+        value = u_op[i] + lam[i] * position + f[i]  # eq. (5)
+        if has_exo:
+            value += exo[m + i]  # additive fault g of eq. (9)
+        if value > limit:
+            value = limit
+        elif value < -limit:
+            value = -limit
+        u_abs[i] = value
+        signals.u[i] = value - u_op[i]
+        signals.uc[i] = uc[i]
+    derivative = mode != SIGNALS
+    if derivative:
+        plant_derivative(plant, ws.plant, s[:n], u_abs, ws.xdot)  # eq. (1)
+        unc = scenario.uncertainty
+        eta = ws.eta
+        for k in range(h):  # uncertainty eta of eq. (4)
+            eta[k] = unc.amplitude[k] * np.sin(unc.frequency[k] * t + unc.phase[k])
+            if has_exo:
+                eta[k] += exo[2 * m + k]
+        for j in range(n):
+            acc = ws.xdot[j]
+            for k in range(h):
+                acc += D[j, k] * eta[k]
+            ds[j] = acc
+    if bank is not None or mode != DERIVATIVE:
+        y = ws.y
+        for r in range(C.shape[0]):  # y = C x~ + noise
+            acc = noise[r]
+            for j in range(n):
+                acc += C[r, j] * xt[j]
+            y[r] = acc
+            signals.y[r] = acc
+    if bank is not None:
+        observers_rhs(s, n + (m if has_actuator else 0), uc, ws.y, bank, ws, ds, signals,
+                      derivative, mode != DERIVATIVE)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _record(i, t, state, n, signals, out):  # pragma: no cover
+    out.t[i] = t  # element loops: a slice assignment would need numba's runtime
+    for j in range(n):
+        out.x[i, j] = state[j]
+    for j in range(signals.uc.shape[0]):
+        out.uc[i, j] = signals.uc[j]
+        out.u[i, j] = signals.u[j]
+    for j in range(signals.y.shape[0]):
+        out.y[i, j] = signals.y[j]
+    for o in range(signals.xhat.shape[0]):
+        for j in range(signals.xhat.shape[1]):
+            out.xhat[i, o, j] = signals.xhat[o, j]
+        for j in range(signals.nu.shape[1]):
+            out.nu[i, o, j] = signals.nu[o, j]
+            out.ey[i, o, j] = signals.ey[o, j]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def diverged(s, x_op, bound):  # pragma: no cover
+    """The divergence rule: a non-finite integrated state, or a deviation of the plant from
+    its operating point beyond ``bound``."""
+    for j in range(s.shape[0]):
+        if not np.isfinite(s[j]):
+            return True
+    for j in range(x_op.shape[0]):
+        if abs(s[j] - x_op[j]) > bound[j]:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _step_samples(t_out, first, t, h, last):  # pragma: no cover
+    """The samples of a step ``[t, t + h)`` (and ``t + h`` itself on the last step) from
+    index ``first``: ``(stop, at_start, inside)`` with ``inside`` true when a sample lies
+    strictly inside the step (it needs the dense output)."""
+    end = t + h
+    stop = first
+    while stop < t_out.shape[0] and (t_out[stop] < end - 1e-9 * h
+                                     or (last and t_out[stop] <= end + 1e-9 * h)):
+        stop += 1
+    at_start = stop > first and t_out[first] <= t + 1e-9 * h
+    inside = False
+    for i in range(first, stop):
+        if t + 1e-9 * h < t_out[i] < end - 1e-9 * h:
+            inside = True
+    return stop, at_start, inside
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _combine(base, h, W, row, count, K, out):  # pragma: no cover
+    """``out = base + h sum_{q < count} W[row, q] k_q`` (rows of the tableau: a stage's
+    state, the new state), skipping the zero coefficients."""
+    for j in range(out.shape[0]):
+        out[j] = base[j]
+    for q in range(count):
+        a = h * W[row, q]
+        if a != 0.0:
+            for j in range(out.shape[0]):
+                out[j] += a * K[q, j]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _dense_coefficients(h, P, count, K, Q):  # pragma: no cover
+    """``Q_d = h sum_q P_qd k_q``: the dense output is ``y + sum_d Q_d theta^(d+1)``."""
+    for d in range(P.shape[1]):
+        for j in range(Q.shape[1]):
+            Q[d, j] = 0.0
+        for q in range(count):
+            w = h * P[q, d]
+            if w != 0.0:
+                for j in range(Q.shape[1]):
+                    Q[d, j] += w * K[q, j]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _dense_state(s, Q, degree, theta, out):  # pragma: no cover
+    """The dense output at ``theta``, by Horner's rule."""
+    for j in range(s.shape[0]):
+        acc = 0.0
+        for d in range(degree - 1, -1, -1):
+            acc = (acc + Q[d, j]) * theta
+        out[j] = s[j] + acc
+
+
+@numba.njit(cache=True, nogil=True, _nrt=False)
+def integrate(plant, loop, scenario, actuators, bank, grid, method, buffers, out
+              ):  # pragma: no cover
+    """Integrate one run on ``grid.t`` with the tableau that the record ``method`` selects
+    (:func:`method_record`); record at ``grid.t_out``.
+
+    A sample at a step start is recorded with that step's first stage (one evaluation for
+    both); a sample inside a step is the tableau's dense output there, with the signals
+    computed at that time; a sample at the end of the last step is its final state. A step
+    whose new state is non-finite or whose deviation exceeds ``loop.bound`` ends the run with
+    ``STATUS_DIVERGED``, keeping the samples at its start. The first stage reuses the
+    previous step's last (first same as last) where nothing changes between them: no
+    breakpoint and no observers (the noise is held per step). Returns
+    ``(status, recorded, t_end)``.
+    """
+    A, b, c, P, stages, fsal = tableau_of(method)
+    K, Q = buffers.K, buffers.Q
+    s, y1, tmp, ds = buffers.s, buffers.y1, buffers.tmp, buffers.ds
+    ws = buffers.workspace
+    ex = scenario.exogenous
+    has_exo = ex.stage.shape[0] > 0
+    n = loop.x_op.shape[0]
+    t_grid, t_out = grid.t, grid.t_out
+    has_noise = grid.noise.shape[0] > 0
+    for j in range(s.shape[0]):
+        s[j] = grid.s0[j]
+    steps = t_grid.shape[0] - 1
+    degree = P.shape[1]
+    recorded = 0
+    status = STATUS_COMPLETED
+    t_end = t_grid[steps]
+    reuse = False
+    for k in range(steps):
+        t = t_grid[k]
+        h = t_grid[k + 1] - t
+        end = t + h
+        tm = t + 0.5 * h
+        noise_k = grid.noise[k] if has_noise else ws.zero_noise
+        last = k == steps - 1
+        first = recorded
+        stop, at_start, inside = _step_samples(t_out, first, t, h, last)
+        dense = inside and degree > 0
+        # stages: the step's own, the first-same-as-last one where the next step reuses it,
+        # the dense output's where a sample needs it
+        reuse_next = fsal and bank is None and not last and not grid.restart[k + 1]
+        count = A.shape[0] if dense else stages + (1 if reuse_next else 0)
+        start_stage = 1 if reuse and not grid.restart[k] else 0
+        for i in range(start_stage, count):
+            _combine(s, h, A, i, i, K, tmp)  # the stage's state, y + h sum_q A_iq k_q
+            keep = i == 0 and at_start
+            exo = ex.stage[k, i] if has_exo else ws.no_input
+            closed_loop_rhs(t + c[i] * h, tm, tmp, noise_k, exo, plant, loop, scenario,
+                            actuators, bank, ws, K[i],
+                            buffers.signals if keep else buffers.scratch,
+                            BOTH if keep else DERIVATIVE)
+            if keep:
+                _record(first, t_out[first], s, n, buffers.signals, out)
+        _combine(s, h, b.reshape((1, b.shape[0])), 0, stages, K, y1)  # y1 = y + h sum b k
+        bad = diverged(y1, loop.x_op, loop.bound)
+        if bad:  # keep only the sample at the start of the failed step
+            stop = first + (1 if at_start else 0)
+        elif dense:
+            _dense_coefficients(h, P, count, K, Q)
+        for i in range(first, stop):
+            if i == first and at_start and start_stage == 0:
+                continue  # recorded with the first stage
+            sample_tm = tm
+            if i == first and at_start:
+                for j in range(s.shape[0]):
+                    tmp[j] = s[j]
+            elif t_out[i] >= end - 1e-9 * h:  # the end of the last step
+                for j in range(s.shape[0]):
+                    tmp[j] = y1[j]
+                sample_tm = end + 1e-12
+            else:
+                _dense_state(s, Q, degree, (t_out[i] - t) / h, tmp)
+            exo = ex.sample[i] if has_exo else ws.no_input
+            closed_loop_rhs(t_out[i], sample_tm, tmp, noise_k, exo, plant, loop, scenario,
+                            actuators, bank, ws, ds, buffers.signals, SIGNALS)
+            _record(i, t_out[i], tmp, n, buffers.signals, out)
+        recorded = stop
+        if bad:
+            status = STATUS_DIVERGED
+            t_end = end
+            break
+        for j in range(s.shape[0]):
+            s[j] = y1[j]
+        if reuse_next:
+            for j in range(s.shape[0]):
+                K[0, j] = K[stages, j]
+        reuse = reuse_next
+    return status, recorded, t_end

@@ -1,0 +1,74 @@
+"""Plant strategies of the stepping loop: ``xdot = f(x, u)`` for each kind of plant.
+
+Each plant is a record (a ``NamedTuple`` of its constant arrays) with a scratch record of its
+own; :func:`plant_derivative` is resolved by the record's type when the loop is compiled, so
+the one stepping loop of :mod:`smofdi.simulation.core` gets one specialisation per plant
+kind with the plant's code inlined, and no run-time dispatch.
+
+* :class:`HSVPlant`: the nonlinear attitude model of eqs. (1)-(3) (absolute state and
+  deflections; scratch :class:`smofdi.models.hsv.RHSScratch`);
+* :class:`LinearPlant`: ``xdot = A x + B u`` (state and input in deviations).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba.extending import overload
+
+from ..models.aero import TermTable
+from ..models.hsv import hsv_rhs, rhs_scratch
+
+__all__ = ["HSVPlant", "LinearPlant", "LinearScratch", "plant_derivative", "plant_scratch"]
+
+
+class HSVPlant(NamedTuple):
+    """Parameter vector and grouped coefficient polynomials of :func:`hsv_rhs`."""
+
+    params: np.ndarray
+    table: TermTable
+
+
+class LinearPlant(NamedTuple):
+    A: np.ndarray
+    B: np.ndarray
+
+
+class LinearScratch(NamedTuple):
+    unused: np.ndarray
+
+
+def plant_scratch(plant) -> tuple:
+    """A fresh scratch record for ``plant``."""
+    if isinstance(plant, HSVPlant):
+        return rhs_scratch(plant.table)
+    if isinstance(plant, LinearPlant):
+        return LinearScratch(np.empty(0))
+    raise TypeError(f"no plant strategy for {type(plant).__name__}")
+
+
+def plant_derivative(plant, scratch, x, u, out):  # pragma: no cover - compiled only
+    """``out = f(x, u)`` for the plant record ``plant`` (compiled code only)."""
+    raise NotImplementedError("plant_derivative runs inside compiled code")
+
+
+@overload(plant_derivative, inline="always")
+def _plant_derivative(plant, scratch, x, u, out):  # pragma: no cover - compiled only
+    kind = getattr(plant, "instance_class", None)
+    if kind is HSVPlant:
+        def hsv(plant, scratch, x, u, out):  # eq. (1)
+            hsv_rhs(x, u, plant.params, plant.table, scratch, out)
+        return hsv
+    if kind is LinearPlant:
+        def linear(plant, scratch, x, u, out):  # xdot = A x + B u
+            A, B = plant.A, plant.B
+            for j in range(A.shape[0]):
+                acc = 0.0
+                for q in range(A.shape[1]):
+                    acc += A[j, q] * x[q]
+                for i in range(B.shape[1]):
+                    acc += B[j, i] * u[i]
+                out[j] = acc
+        return linear
+    return None

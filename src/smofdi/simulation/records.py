@@ -1,0 +1,256 @@
+"""Named records that cross the compiled boundary of :mod:`smofdi.simulation.core`.
+
+numba reads a ``NamedTuple`` field by name at no cost, so the kernel's inputs are a few
+records instead of positional tuples. Every array is float64 (int64 for codes and indices,
+bool for flags), C-contiguous and writeable: numba compiles one specialisation per array
+type, and read-only is a type of its own (see :func:`kernel_array`).
+
+Time-first layout as everywhere: a recorded signal is ``(T, .)``, an observer signal
+``(T, observers, .)``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from ..faults import fault_arrays
+
+__all__ = [
+    "LoopRecord", "ActuatorRecord", "FaultRecord", "ReferenceRecord", "UncertaintyRecord",
+    "ExogenousRecord", "ScenarioRecord", "GridRecord", "ObserverBank", "Workspace", "Signals",
+    "Outputs", "Buffers", "kernel_array", "pack_observers", "fault_record", "signals",
+    "outputs", "buffers", "no_exogenous",
+]
+
+
+def kernel_array(a, dtype=np.float64) -> np.ndarray:
+    """``a`` as a writeable C-contiguous array (a copy only when needed)."""
+    return np.require(np.asarray(a, dtype=dtype), requirements=["C", "W"])
+
+
+class LoopRecord(NamedTuple):
+    """The closed loop around the plant: operating point, LQR gain, measurement, uncertainty
+    distribution and the divergence bound.
+
+    x_op (n,), u_op (m,): the operating point (trim; zeros for a plant in deviations)
+    K (m, n): ``u_c = -K (x - x_op - x_ref)``   C (p, n): ``y = C (x - x_op) + noise``
+    D (n, h): uncertainty distribution of eq. (4)   bound (n,): divergence bound on
+    ``|x - x_op|``
+    """
+
+    x_op: np.ndarray
+    u_op: np.ndarray
+    K: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    bound: np.ndarray
+
+
+class ActuatorRecord(NamedTuple):
+    """``position``: the deflection a hard-over fault drives to; ``saturation``: the absolute
+    deflection the applied input is clipped to (``inf``: none); ``rate`` and
+    ``time_constant`` of a first-order actuator (``time_constant = 0``: none)."""
+
+    position: float
+    saturation: float
+    rate: float
+    time_constant: float
+
+
+class FaultRecord(NamedTuple):
+    """One row per fault: kind code (:data:`smofdi.faults.KIND_STUCK` ...), 0-based actuator,
+    window ``[start, end)`` and the two kind-specific parameters."""
+
+    kind: np.ndarray
+    actuator: np.ndarray
+    start: np.ndarray
+    end: np.ndarray
+    p1: np.ndarray
+    p2: np.ndarray
+
+
+class ReferenceRecord(NamedTuple):
+    """One row per manoeuvre component: kind code (:data:`smofdi.simulation.scenario.DOUBLET`,
+    ``SINE``), state index, amplitude, start, and the width (doublet) or frequency (sine)."""
+
+    kind: np.ndarray
+    state: np.ndarray
+    amplitude: np.ndarray
+    start: np.ndarray
+    parameter: np.ndarray
+
+
+class UncertaintyRecord(NamedTuple):
+    """``eta_k(t) = amplitude_k sin(frequency_k t + phase_k)``."""
+
+    amplitude: np.ndarray
+    frequency: np.ndarray
+    phase: np.ndarray
+
+
+class ExogenousRecord(NamedTuple):
+    """Time-dependent inputs given as functions of time, sampled beforehand: columns
+    ``[u (m), g (m), eta (h)]`` (an open-loop input added to ``u_c``, an additive actuator
+    fault as in eq. (9), an uncertainty added to the sinusoid) at every stage time
+    ``stage (steps, stages, k)`` and every recorded time ``sample (T, k)``. Empty (zero rows)
+    when the run has none."""
+
+    stage: np.ndarray
+    sample: np.ndarray
+
+
+class ScenarioRecord(NamedTuple):
+    faults: FaultRecord
+    reference: ReferenceRecord
+    uncertainty: UncertaintyRecord
+    exogenous: ExogenousRecord
+
+
+class GridRecord(NamedTuple):
+    """Step times ``t (steps + 1,)``, ``restart (steps,)`` (the step starts on a breakpoint),
+    recorded times ``t_out (T,)``, measurement noise held per step ``noise (steps, p)``
+    (zero rows: none) and the initial integrated state ``s0``."""
+
+    t: np.ndarray
+    restart: np.ndarray
+    t_out: np.ndarray
+    noise: np.ndarray
+    s0: np.ndarray
+
+
+class ObserverBank(NamedTuple):
+    """The observers' matrices of :class:`smofdi.observers.ObserverForm`, stacked and
+    zero-padded to the largest ``nz``, with ``Ez = C Hz`` and ``Ey = I - C Hy`` so that
+    ``e_y = Ey y - Ez z`` without forming xhat."""
+
+    F: np.ndarray
+    Bu: np.ndarray
+    Ky: np.ndarray
+    Gn: np.ndarray
+    Hz: np.ndarray
+    Hy: np.ndarray
+    Ez: np.ndarray
+    Ey: np.ndarray
+    P2: np.ndarray
+    rho: np.ndarray
+    sigma: np.ndarray
+    nz: np.ndarray
+
+
+class Workspace(NamedTuple):
+    """Scratch of one right-hand-side evaluation (see :func:`buffers`)."""
+
+    xt: np.ndarray
+    xref: np.ndarray
+    uc: np.ndarray
+    lam: np.ndarray
+    f: np.ndarray
+    u_abs: np.ndarray
+    y: np.ndarray
+    eta: np.ndarray
+    w: np.ndarray
+    nu: np.ndarray
+    ey: np.ndarray
+    xdot: np.ndarray
+    zero_noise: np.ndarray
+    no_input: np.ndarray
+    plant: tuple
+
+
+class Signals(NamedTuple):
+    """The signals of one sample: ``uc, u (m,)``, ``y (p,)``, ``xhat (observers, n)``,
+    ``nu, ey (observers, p)``."""
+
+    uc: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    xhat: np.ndarray
+    nu: np.ndarray
+    ey: np.ndarray
+
+
+class Outputs(NamedTuple):
+    """The recorded run: ``t (T,)``, ``x (T, n)``, ``uc, u (T, m)``, ``y (T, p)``,
+    ``xhat (T, observers, n)``, ``nu, ey (T, observers, p)``."""
+
+    t: np.ndarray
+    x: np.ndarray
+    uc: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    xhat: np.ndarray
+    nu: np.ndarray
+    ey: np.ndarray
+
+
+class Buffers(NamedTuple):
+    """Everything the stepping loop writes besides its outputs: a workspace, the signals of
+    a recorded sample and a scratch copy for unrecorded stages, the stages ``K (S, ns)``, the
+    dense-output coefficients ``Q (D, ns)``, and the state vectors ``s, y1, tmp, ds``."""
+
+    workspace: Workspace
+    signals: Signals
+    scratch: Signals
+    K: np.ndarray
+    Q: np.ndarray
+    s: np.ndarray
+    y1: np.ndarray
+    tmp: np.ndarray
+    ds: np.ndarray
+
+
+def signals(n: int, m: int, p: int, observers: int) -> Signals:
+    e = np.empty
+    return Signals(e(m), e(m), e(p), e((observers, n)), e((observers, p)), e((observers, p)))
+
+
+def buffers(n: int, m: int, p: int, h: int, observers: int, ns: int, stages: int,
+            degree: int, plant_scratch: tuple) -> Buffers:
+    """Every scratch array of a run with ``n`` states, ``m`` inputs, ``p`` outputs, ``h``
+    uncertainty channels, ``observers`` observers, an integrated state of size ``ns``, a
+    tableau of ``stages`` rows and dense-output ``degree``. The kernels allocate nothing and
+    run without numba's reference-counted runtime, whose atomic counts on every array view
+    made the loop twice as slow (numba issue #2350)."""
+    e = np.empty
+    workspace = Workspace(e(n), e(n), e(m), e(m), e(m), e(m), e(p), e(h), e(p), e(p), e(p),
+                          e(n), np.zeros(p), np.zeros(0), plant_scratch)
+    return Buffers(workspace, signals(n, m, p, observers), signals(n, m, p, observers),
+                   e((stages, ns)), e((max(degree, 1), ns)), e(ns), e(ns), e(ns), e(ns))
+
+
+def outputs(count: int, n: int, m: int, p: int, observers: int) -> Outputs:
+    e = np.empty
+    return Outputs(e(count), e((count, n)), e((count, m)), e((count, m)), e((count, p)),
+                   e((count, observers, n)), e((count, observers, p)), e((count, observers, p)))
+
+
+def no_exogenous(inputs: int) -> ExogenousRecord:
+    """The record of a run without time-dependent inputs."""
+    return ExogenousRecord(np.zeros((0, 0, inputs)), np.zeros((0, inputs)))
+
+
+def fault_record(faults) -> FaultRecord:
+    a = fault_arrays(faults)
+    return FaultRecord(a["kind"], a["actuator"], a["start"], a["end"], a["p1"], a["p2"])
+
+
+def pack_observers(forms, n: int, m: int, p: int) -> ObserverBank:
+    """The observers' :class:`~smofdi.observers.ObserverForm` matrices as one bank."""
+    no = len(forms)
+    nz = max([f.nz for f in forms], default=1)
+    F = np.zeros((no, nz, nz))
+    Bu = np.zeros((no, nz, m))
+    Ky, Gn = np.zeros((no, nz, p)), np.zeros((no, nz, p))
+    Hz, Hy = np.zeros((no, n, nz)), np.zeros((no, n, p))
+    Ez, Ey, P2 = np.zeros((no, p, nz)), np.zeros((no, p, p)), np.zeros((no, p, p))
+    for o, f in enumerate(forms):
+        k = f.nz
+        F[o, :k, :k], Bu[o, :k], Ky[o, :k], Gn[o, :k] = f.F, f.Bu, f.Ky, f.Gn
+        Hz[o, :, :k], Hy[o], P2[o] = f.Hz, f.Hy, f.P2
+        Ez[o, :, :k], Ey[o] = f.C @ f.Hz, np.eye(p) - f.C @ f.Hy
+    rho = np.array([f.rho for f in forms], dtype=float)
+    sigma = np.array([max(f.sigma, 1e-300) for f in forms], dtype=float)
+    return ObserverBank(F, Bu, Ky, Gn, Hz, Hy, Ez, Ey, P2, rho, sigma,
+                        np.array([f.nz for f in forms], dtype=np.int64))
