@@ -183,3 +183,10 @@ def test_large_ploe_is_detected_and_excitation_makes_small_ploe_clear(calibrated
     # without excitation the 20 % loss is seen late, if at all
     quiet_delay = quiet.metrics([small]).delay if quiet.detected else math.inf
     assert d.metrics([small]).delay < 0.2 < quiet_delay
+
+
+def test_calibration_on_runs_shorter_than_the_arming_time_is_refused(calibrated):
+    scheme, simulator = calibrated
+    short = simulator.run(Scenario(duration=1.0, dt=0.01, initial_state=X0))
+    with pytest.raises(ValueError, match=r"longer than the arming time \(2 s\)"):
+        scheme.calibrate([short])

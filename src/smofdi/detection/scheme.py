@@ -122,6 +122,10 @@ class _Thresholded:
         """Largest normalised residual after the arming time (for calibration)."""
         residual, activity = self.evaluate(result)
         armed = result.t >= self.settings.arming_time
+        if not np.any(armed):
+            raise ValueError(f"a calibration run must last longer than the arming time "
+                             f"({self.settings.arming_time:g} s); it ends at "
+                             f"{result.t_end:g} s")
         return float(np.max(residual[armed] / (1.0 + activity[armed] / reference)))
 
     def calibrate(self, results, false_alarm_rate: float = 0.01, margin: float = 2.0,

@@ -67,8 +67,22 @@ def method_record(name: str):
 
 
 def tableau_of(method):  # pragma: no cover - compiled only
-    """``(A, b, c, P, stages, fsal)`` of the method record (compiled code only)."""
+    """``(cols, vals, nnz, c, P, stages, fsal)`` of the method record (compiled code only):
+    the rows of ``A`` and, as row ``S``, ``b``, each as its non-zero coefficients ``vals[row,
+    :nnz[row]]`` in the stage columns ``cols[row, :nnz[row]]``."""
     raise NotImplementedError("tableau_of runs inside compiled code")
+
+
+def sparse_rows(t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``A`` and ``b`` of tableau ``t`` as the sparse rows :func:`tableau_of` gives."""
+    rows = np.vstack([t.A, t.b[None, :]])
+    nnz = np.count_nonzero(rows, axis=1).astype(np.int64)
+    cols = np.zeros(rows.shape, dtype=np.int64)
+    vals = np.zeros(rows.shape)
+    for r, row in enumerate(rows):
+        where = np.flatnonzero(row)
+        cols[r, :where.size], vals[r, :where.size] = where, row[where]
+    return cols, vals, nnz
 
 
 @overload(tableau_of, inline="always")
@@ -78,10 +92,11 @@ def _tableau_of(method):  # pragma: no cover - compiled only
     if not names:
         return None
     t = TABLEAUS[names[0]]
-    A, b, c, P, stages, fsal = t.A, t.b, t.c, t.P, t.stages, t.fsal
+    cols, vals, nnz = sparse_rows(t)
+    c, P, stages, fsal = t.c, t.P, t.stages, t.fsal
 
     def constants(method):
-        return A, b, c, P, stages, fsal
+        return cols, vals, nnz, c, P, stages, fsal
     return constants
 
 
@@ -141,54 +156,56 @@ def observers_rhs(s, offset, uc, y, bank, ws, ds, signals, derivative, record
     ``s[offset:]``, given the command ``uc`` and measurement ``y``; writes nu, e_y and, with
     ``record``, xhat into ``signals``. With ``derivative`` false only the signals."""
     ey, w, nu = ws.ey, ws.w, ws.nu
-    n = signals.xhat.shape[1]
+    F, Bu, Ky, Gn, Hz, Hy = bank.F, bank.Bu, bank.Ky, bank.Gn, bank.Hz, bank.Hy
+    Ez, Ey, P2, orho, osigma, onz = bank.Ez, bank.Ey, bank.P2, bank.rho, bank.sigma, bank.nz
+    rec_ey, rec_xhat, rec_nu = signals.ey, signals.xhat, signals.nu
+    n = rec_xhat.shape[1]
     m = uc.shape[0]
     p = y.shape[0]
-    for o in range(bank.nz.shape[0]):
-        nz = bank.nz[o]
+    for o in range(onz.shape[0]):
+        nz = onz[o]
         z = s[offset:offset + nz]
         for r in range(p):  # e_y = y - C xhat = (I - C Hy) y - C Hz z
             acc = 0.0
             for q in range(p):
-                acc += bank.Ey[o, r, q] * y[q]
+                acc += Ey[o, r, q] * y[q]
             for q in range(nz):
-                acc -= bank.Ez[o, r, q] * z[q]
+                acc -= Ez[o, r, q] * z[q]
             ey[r] = acc
-            signals.ey[o, r] = acc
+            rec_ey[o, r] = acc
         if record:
             for j in range(n):  # xhat = Hz z + Hy y
                 acc = 0.0
                 for q in range(nz):
-                    acc += bank.Hz[o, j, q] * z[q]
+                    acc += Hz[o, j, q] * z[q]
                 for r in range(p):
-                    acc += bank.Hy[o, j, r] * y[r]
-                signals.xhat[o, j] = acc
+                    acc += Hy[o, j, r] * y[r]
+                rec_xhat[o, j] = acc
         norm = 0.0
         for r in range(p):
             acc = 0.0
             for q in range(p):
-                acc += bank.P2[o, r, q] * ey[q]
+                acc += P2[o, r, q] * ey[q]
             w[r] = acc
             norm += acc * acc
         norm = np.sqrt(norm)
-        rho, sigma = bank.rho[o], bank.sigma[o]
         for r in range(p):  # eq. (11), boundary layer sigma
-            nu[r] = rho * w[r] / (norm + sigma) if rho > 0.0 else 0.0
-            signals.nu[o, r] = nu[r]
+            nu[r] = orho[o] * w[r] / (norm + osigma[o]) if orho[o] > 0.0 else 0.0
+            rec_nu[o, r] = nu[r]
         if not derivative:
             offset += nz
             continue
         for q in range(nz):  # eq. (10) in observer form
             acc = 0.0
             for qq in range(nz):
-                acc += bank.F[o, q, qq] * z[qq]
+                acc += F[o, q, qq] * z[qq]
             for i in range(m):
-                acc += bank.Bu[o, q, i] * uc[i]
+                acc += Bu[o, q, i] * uc[i]
             for r in range(p):
-                acc += bank.Ky[o, q, r] * y[r]
-            if rho > 0.0:
+                acc += Ky[o, q, r] * y[r]
+            if orho[o] > 0.0:
                 for r in range(p):
-                    acc += bank.Gn[o, q, r] * nu[r]
+                    acc += Gn[o, q, r] * nu[r]
             ds[offset + q] = acc
         offset += nz
 
@@ -321,16 +338,15 @@ def _step_samples(t_out, first, t, h, last):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _combine(base, h, W, row, count, K, out):  # pragma: no cover
-    """``out = base + h sum_{q < count} W[row, q] k_q`` (rows of the tableau: a stage's
-    state, the new state), skipping the zero coefficients."""
+def _combine(base, h, cols, vals, nnz, row, K, out):  # pragma: no cover
+    """``out = base + h sum_q W[row, q] k_q`` over the non-zero coefficients of a tableau
+    row (a stage's state, or the new state for the row of ``b``), in one pass over the
+    state."""
     for j in range(out.shape[0]):
-        out[j] = base[j]
-    for q in range(count):
-        a = h * W[row, q]
-        if a != 0.0:
-            for j in range(out.shape[0]):
-                out[j] += a * K[q, j]
+        acc = 0.0
+        for i in range(nnz[row]):
+            acc += vals[row, i] * K[cols[row, i], j]
+        out[j] = base[j] + h * acc
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -371,7 +387,8 @@ def integrate(plant, loop, scenario, actuators, bank, grid, method, buffers, out
     breakpoint and no observers (the noise is held per step). Returns
     ``(status, recorded, t_end)``.
     """
-    A, b, c, P, stages, fsal = tableau_of(method)
+    cols, vals, nnz, c, P, stages, fsal = tableau_of(method)
+    n_rows = c.shape[0]  # the stages of the dense output included; row n_rows of cols is b
     K, Q = buffers.K, buffers.Q
     s, y1, tmp, ds = buffers.s, buffers.y1, buffers.tmp, buffers.ds
     ws = buffers.workspace
@@ -401,41 +418,56 @@ def integrate(plant, loop, scenario, actuators, bank, grid, method, buffers, out
         # stages: the step's own, the first-same-as-last one where the next step reuses it,
         # the dense output's where a sample needs it
         reuse_next = fsal and bank is None and not last and not grid.restart[k + 1]
-        count = A.shape[0] if dense else stages + (1 if reuse_next else 0)
+        count = n_rows if dense else stages + (1 if reuse_next else 0)
         start_stage = 1 if reuse and not grid.restart[k] else 0
-        for i in range(start_stage, count):
-            _combine(s, h, A, i, i, K, tmp)  # the stage's state, y + h sum_q A_iq k_q
-            keep = i == 0 and at_start
-            exo = ex.stage[k, i] if has_exo else ws.no_input
-            closed_loop_rhs(t + c[i] * h, tm, tmp, noise_k, exo, plant, loop, scenario,
-                            actuators, bank, ws, K[i],
-                            buffers.signals if keep else buffers.scratch,
-                            BOTH if keep else DERIVATIVE)
+        # One pass evaluates the closed loop first at the stages (count - start_stage of
+        # them), then at the samples of the step not recorded with the first stage: a single
+        # call site of the inlined right-hand side keeps the compiled loop small.
+        skip = 1 if at_start and start_stage == 0 else 0  # recorded with the first stage
+        bad = False
+        evaluations = count - start_stage + max(stop - first - skip, 0)
+        for e in range(evaluations + 1):
+            i = start_stage + e
+            if i == count:  # the stages are done: the new state, divergence, dense output
+                _combine(s, h, cols, vals, nnz, n_rows, K, y1)  # y1 = y + h sum_q b_q k_q
+                bad = diverged(y1, loop.x_op, loop.bound)
+                if bad:  # keep only the sample at the start of the failed step
+                    stop = first + (1 if at_start else 0)
+                    evaluations = count - start_stage + max(stop - first - skip, 0)
+                elif dense:
+                    _dense_coefficients(h, P, count, K, Q)
+            if e == evaluations:
+                break
+            if i < count:  # a stage: its state y + h sum_q A_iq k_q
+                _combine(s, h, cols, vals, nnz, i, K, tmp)
+                keep = i == 0 and at_start
+                sample = first
+                t_eval, tm_eval = t + c[i] * h, tm
+                exo = ex.stage[k, i] if has_exo else ws.no_input
+                target = K[i]
+                mode = BOTH if keep else DERIVATIVE
+            else:  # a sample
+                sample = first + skip + (i - count)
+                keep = True
+                t_eval, tm_eval = t_out[sample], tm
+                if sample == first and at_start:
+                    for j in range(s.shape[0]):
+                        tmp[j] = s[j]
+                elif t_out[sample] >= end - 1e-9 * h:  # the end of the last step
+                    for j in range(s.shape[0]):
+                        tmp[j] = y1[j]
+                    tm_eval = end + 1e-12
+                else:
+                    _dense_state(s, Q, degree, (t_out[sample] - t) / h, tmp)
+                exo = ex.sample[sample] if has_exo else ws.no_input
+                target = ds
+                mode = SIGNALS
+            closed_loop_rhs(t_eval, tm_eval, tmp, noise_k, exo, plant, loop, scenario,
+                            actuators, bank, ws, target,
+                            buffers.signals if keep else buffers.scratch, mode)
             if keep:
-                _record(first, t_out[first], s, n, buffers.signals, out)
-        _combine(s, h, b.reshape((1, b.shape[0])), 0, stages, K, y1)  # y1 = y + h sum b k
-        bad = diverged(y1, loop.x_op, loop.bound)
-        if bad:  # keep only the sample at the start of the failed step
-            stop = first + (1 if at_start else 0)
-        elif dense:
-            _dense_coefficients(h, P, count, K, Q)
-        for i in range(first, stop):
-            if i == first and at_start and start_stage == 0:
-                continue  # recorded with the first stage
-            sample_tm = tm
-            if i == first and at_start:
-                for j in range(s.shape[0]):
-                    tmp[j] = s[j]
-            elif t_out[i] >= end - 1e-9 * h:  # the end of the last step
-                for j in range(s.shape[0]):
-                    tmp[j] = y1[j]
-                sample_tm = end + 1e-12
-            else:
-                _dense_state(s, Q, degree, (t_out[i] - t) / h, tmp)
-            exo = ex.sample[i] if has_exo else ws.no_input
-            closed_loop_rhs(t_out[i], sample_tm, tmp, noise_k, exo, plant, loop, scenario,
-                            actuators, bank, ws, ds, buffers.signals, SIGNALS)
-            _record(i, t_out[i], tmp, n, buffers.signals, out)
+                _record(sample, t_out[sample], s if mode == BOTH else tmp, n,
+                        buffers.signals, out)
         recorded = stop
         if bad:
             status = STATUS_DIVERGED

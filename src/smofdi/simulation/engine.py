@@ -25,7 +25,7 @@ import os
 import threading
 from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -123,9 +123,7 @@ class PackedLoop:
         return self.actuators.time_constant > 0
 
     def with_plant(self, plant: tuple) -> PackedLoop:
-        other = copy.copy(self)
-        object.__setattr__(other, "plant", plant)
-        return other
+        return replace(self, plant=plant)
 
 
 def observer_forms(observers, n: int, m: int, p: int) -> tuple[ObserverForm, ...]:
