@@ -28,6 +28,7 @@ from numba.extending import overload
 
 from ..faults import KIND_BIAS, KIND_DRIFT, KIND_HARDOVER, KIND_OSCILLATORY, KIND_PLOE, KIND_STUCK
 from .plants import plant_derivative
+from .records import sparse_rows
 from .scenario import DOUBLET
 from .tableaus import TABLEAUS
 
@@ -73,18 +74,6 @@ def tableau_of(method):  # pragma: no cover - compiled only
     raise NotImplementedError("tableau_of runs inside compiled code")
 
 
-def sparse_rows(t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``A`` and ``b`` of tableau ``t`` as the sparse rows :func:`tableau_of` gives."""
-    rows = np.vstack([t.A, t.b[None, :]])
-    nnz = np.count_nonzero(rows, axis=1).astype(np.int64)
-    cols = np.zeros(rows.shape, dtype=np.int64)
-    vals = np.zeros(rows.shape)
-    for r, row in enumerate(rows):
-        where = np.flatnonzero(row)
-        cols[r, :where.size], vals[r, :where.size] = where, row[where]
-    return cols, vals, nnz
-
-
 @overload(tableau_of, inline="always")
 def _tableau_of(method):  # pragma: no cover - compiled only
     kind = getattr(method, "instance_class", None)
@@ -92,7 +81,7 @@ def _tableau_of(method):  # pragma: no cover - compiled only
     if not names:
         return None
     t = TABLEAUS[names[0]]
-    cols, vals, nnz = sparse_rows(t)
+    cols, vals, nnz = sparse_rows(np.vstack([t.A, t.b[None, :]]))
     c, P, stages, fsal = t.c, t.P, t.stages, t.fsal
 
     def constants(method):
@@ -165,21 +154,21 @@ def observers_rhs(s, offset, uc, y, bank, ws, ds, signals, derivative, record
     for o in range(onz.shape[0]):
         nz = onz[o]
         z = s[offset:offset + nz]
-        for r in range(p):  # e_y = y - C xhat = (I - C Hy) y - C Hz z
+        for r in range(p):  # e_y = y - C xhat = (I - C Hy) y - C Hz z, by non-zero entries
             acc = 0.0
-            for q in range(p):
-                acc += Ey[o, r, q] * y[q]
-            for q in range(nz):
-                acc -= Ez[o, r, q] * z[q]
+            for i in range(Ey.nnz[o, r]):
+                acc += Ey.vals[o, r, i] * y[Ey.cols[o, r, i]]
+            for i in range(Ez.nnz[o, r]):
+                acc -= Ez.vals[o, r, i] * z[Ez.cols[o, r, i]]
             ey[r] = acc
             rec_ey[o, r] = acc
         if record:
-            for j in range(n):  # xhat = Hz z + Hy y
+            for j in range(n):  # xhat = Hz z + Hy y, by non-zero entries
                 acc = 0.0
-                for q in range(nz):
-                    acc += Hz[o, j, q] * z[q]
-                for r in range(p):
-                    acc += Hy[o, j, r] * y[r]
+                for i in range(Hz.nnz[o, j]):
+                    acc += Hz.vals[o, j, i] * z[Hz.cols[o, j, i]]
+                for i in range(Hy.nnz[o, j]):
+                    acc += Hy.vals[o, j, i] * y[Hy.cols[o, j, i]]
                 rec_xhat[o, j] = acc
         norm = 0.0
         for r in range(p):
@@ -340,13 +329,15 @@ def _step_samples(t_out, first, t, h, last):  # pragma: no cover
 @numba.njit(cache=True, nogil=True, inline="always")
 def _combine(base, h, cols, vals, nnz, row, K, out):  # pragma: no cover
     """``out = base + h sum_q W[row, q] k_q`` over the non-zero coefficients of a tableau
-    row (a stage's state, or the new state for the row of ``b``), in one pass over the
-    state."""
+    row (a stage's state, or the new state for the row of ``b``): one contiguous (vectorised)
+    pass over the state per coefficient."""
     for j in range(out.shape[0]):
-        acc = 0.0
-        for i in range(nnz[row]):
-            acc += vals[row, i] * K[cols[row, i], j]
-        out[j] = base[j] + h * acc
+        out[j] = base[j]
+    for i in range(nnz[row]):
+        a = h * vals[row, i]
+        q = cols[row, i]
+        for j in range(out.shape[0]):
+            out[j] += a * K[q, j]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -19,7 +19,8 @@ from ..faults import fault_arrays
 
 __all__ = [
     "LoopRecord", "ActuatorRecord", "FaultRecord", "ReferenceRecord", "UncertaintyRecord",
-    "ExogenousRecord", "ScenarioRecord", "GridRecord", "ObserverBank", "Workspace", "Signals",
+    "ExogenousRecord", "ScenarioRecord", "GridRecord", "ObserverBank", "SparseRows",
+    "sparse_rows", "Workspace", "Signals",
     "Outputs", "Buffers", "kernel_array", "pack_observers", "fault_record", "signals",
     "outputs", "buffers", "no_exogenous",
 ]
@@ -120,19 +121,44 @@ class GridRecord(NamedTuple):
     s0: np.ndarray
 
 
+class SparseRows(NamedTuple):
+    """The rows of a matrix, or of a stack of matrices ``(..., rows, columns)``, by their
+    non-zero entries: row ``r`` is ``vals[..., r, :nnz[..., r]]`` in the columns
+    ``cols[..., r, :nnz[..., r]]``."""
+
+    cols: np.ndarray
+    vals: np.ndarray
+    nnz: np.ndarray
+
+
+def sparse_rows(M) -> SparseRows:
+    """:class:`SparseRows` of ``M`` (exact zeros left out)."""
+    M = np.asarray(M, dtype=float)
+    nnz = np.count_nonzero(M, axis=-1).astype(np.int64)
+    cols = np.zeros(M.shape, dtype=np.int64)
+    vals = np.zeros(M.shape)
+    for index in np.ndindex(M.shape[:-1]):
+        where = np.flatnonzero(M[index])
+        cols[index][:where.size], vals[index][:where.size] = where, M[index][where]
+    return SparseRows(cols, vals, nnz)
+
+
 class ObserverBank(NamedTuple):
     """The observers' matrices of :class:`smofdi.observers.ObserverForm`, stacked and
     zero-padded to the largest ``nz``, with ``Ez = C Hz`` and ``Ey = I - C Hy`` so that
-    ``e_y = Ey y - Ez z`` without forming xhat."""
+    ``e_y = Ey y - Ez z`` without forming xhat. ``Hz, Hy, Ey, Ez`` are kept by their
+    non-zero entries: for a sliding mode observer (``Hz = I``, ``Hy = 0``) they are the
+    identity, zero, the identity and a selection of the measured states, so ``e_y`` costs
+    ``p`` subtractions instead of ``p (p + nz)`` products, and ``xhat`` a copy of ``z``."""
 
     F: np.ndarray
     Bu: np.ndarray
     Ky: np.ndarray
     Gn: np.ndarray
-    Hz: np.ndarray
-    Hy: np.ndarray
-    Ez: np.ndarray
-    Ey: np.ndarray
+    Hz: SparseRows
+    Hy: SparseRows
+    Ez: SparseRows
+    Ey: SparseRows
     P2: np.ndarray
     rho: np.ndarray
     sigma: np.ndarray
@@ -252,5 +278,6 @@ def pack_observers(forms, n: int, m: int, p: int) -> ObserverBank:
         Ez[o, :, :k], Ey[o] = f.C @ f.Hz, np.eye(p) - f.C @ f.Hy
     rho = np.array([f.rho for f in forms], dtype=float)
     sigma = np.array([max(f.sigma, 1e-300) for f in forms], dtype=float)
-    return ObserverBank(F, Bu, Ky, Gn, Hz, Hy, Ez, Ey, P2, rho, sigma,
+    return ObserverBank(F, Bu, Ky, Gn, sparse_rows(Hz), sparse_rows(Hy), sparse_rows(Ez),
+                        sparse_rows(Ey), P2, rho, sigma,
                         np.array([f.nz for f in forms], dtype=np.int64))
