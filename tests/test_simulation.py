@@ -18,7 +18,7 @@ from smofdi.faults import (
     Stuck,
     parse_fault,
 )
-from smofdi.simulation import Maneuver, Scenario, Simulator, Status, Uncertainty
+from smofdi.simulation import Maneuver, Scenario, Sensors, Simulator, Status, Uncertainty
 
 PERTURBED = (0.01, -0.01, 0.01, 0.01, 0.005, 0.005)
 
@@ -162,7 +162,8 @@ def test_engine_with_noise_and_actuator_dynamics_agrees_with_the_reference(loop)
     limits = ActuatorLimits(position=math.radians(20), rate=math.radians(20), time_constant=0.05)
     simulator = loop.simulator(limits=limits)
     scenario = Scenario(duration=6.0, dt=0.005, faults=(PLOE(2, 1.0, 4.0, effectiveness=0.3),),
-                        initial_state=PERTURBED, noise_std=(1e-4,) * 4, seed=7)
+                        initial_state=PERTURBED, seed=7,
+                        sensors=Sensors(noise_std=(1e-4,) * 4, observer="continuous"))
     fast = simulator.run(scenario)
     reference = simulator.run_reference(scenario, rtol=1e-9, atol=1e-12)
     span = np.ptp(reference.x, axis=0)
@@ -197,8 +198,8 @@ def test_dop853_with_an_observer_and_noise_agrees_with_the_reference(loop):
     observer = luenberger(loop.linear.A, loop.linear.B, loop.linear.C)
     simulator = loop.simulator(observers=(observer,))
     scenario = Scenario(duration=6.0, dt=0.01, faults=(PLOE(2, 1.0, 4.0, effectiveness=0.3),),
-                        initial_state=PERTURBED, noise_std=(1e-4,) * 4, seed=7,
-                        method="dop853", output_dt=0.005)
+                        initial_state=PERTURBED, seed=7, method="dop853", output_dt=0.005,
+                        sensors=Sensors(noise_std=(1e-4,) * 4, observer="continuous"))
     fast = simulator.run(scenario)
     reference = simulator.run_reference(scenario, rtol=1e-10, atol=1e-13)
     np.testing.assert_array_equal(fast.t, reference.t)
@@ -241,7 +242,8 @@ def test_batch_keeps_going_past_a_diverging_and_a_failing_run(simulator):
     good = Scenario(duration=5.0, dt=0.01, initial_state=PERTURBED)
     # a rudder stuck at 0.3 rad: the loop cannot hold the lateral axis (cf. the paper's input 3)
     diverging = Scenario(duration=30.0, dt=0.01, faults=(Stuck(3, 1.0, 30.0, value=0.3),))
-    failing = Scenario(duration=5.0, dt=0.01, noise_std=(1e-3,) * 3)  # wrong length: 3 != 4
+    failing = Scenario(duration=5.0, dt=0.01,  # wrong length: 3 != 4
+                       sensors=Sensors(noise_std=(1e-3,) * 3))
     results = simulator.run_batch([good, diverging, failing, good], workers=2)
     assert [r.status for r in results] == [Status.COMPLETED, Status.DIVERGED, Status.FAILED,
                                            Status.COMPLETED]
@@ -443,7 +445,7 @@ def test_a_scenario_the_plant_cannot_run_is_refused(loop):
     with pytest.raises(ValueError, match="manoeuvre state 'alpha' unknown"):
         small.run(Scenario(duration=1.0, maneuver="sines"))
     with pytest.raises(ValueError, match="noise_std needs 2 entries"):
-        small.run(Scenario(duration=1.0, noise_std=(1e-3,) * 4))
+        small.run(Scenario(duration=1.0, sensors=Sensors(noise_std=(1e-3,) * 4)))
     with pytest.raises(ValueError, match="uncertainty has 2 channels but D has 1"):
         small.run(Scenario(duration=1.0, uncertainty=Uncertainty((0.1, 0.1), (1, 1), (0, 0))))
     custom = Maneuver("custom", (ManeuverComponent("sine", "x9", 0.1),))

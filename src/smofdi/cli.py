@@ -367,7 +367,41 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--calibration-runs", type=_integer(1), default=40,
                        help="fault-free runs that calibrate the detection threshold (40)")
     group.add_argument("--seed", type=_seed, default=DEFAULT_SEED,
-                       help=f"seed of the calibration draws ({DEFAULT_SEED})")
+                       help=f"seed of the calibration draws and of the run's sensor noise, "
+                            f"from separate streams ({DEFAULT_SEED})")
+    sensors = parser.add_argument_group(
+        "sensors (any of these samples the outputs at a frame rate; default: the paper's "
+        "ideal continuous measurement)")
+    sensors.add_argument("--noise", type=_vector(4), default=None, metavar="S1,S2,S3,S4",
+                         help="white noise std per sample: wx,wy,wz [rad/s], alpha [rad]")
+    sensors.add_argument("--frame-rate", type=_positive_float, default=None, metavar="HZ",
+                         help="flight computer frame rate, 20-1000 Hz (100)")
+    sensors.add_argument("--sensor-bias", type=_vector(4), default=None, metavar="B1,B2,B3,B4",
+                         help="constant bias per output")
+    sensors.add_argument("--quantization", type=_vector(4), default=None, metavar="Q1,Q2,Q3,Q4",
+                         help="quantisation step per output")
+    sensors.add_argument("--delay", type=_integer(0), default=None, metavar="FRAMES",
+                         help="transport delay in frames (0)")
+    sensors.add_argument("--observer", choices=("discrete", "continuous"), default=None,
+                         help="observers run by frames (discrete, the default with sensors) "
+                              "or in continuous time (the paper's)")
+
+
+def sensors_from_args(args: argparse.Namespace):
+    """The :class:`~smofdi.simulation.Sensors` the options ask for, or ``None``."""
+    from .simulation import Sensors
+
+    given = {"noise_std": args.noise, "frame_rate": args.frame_rate, "bias": args.sensor_bias,
+             "quantization": args.quantization, "delay": args.delay,
+             "observer": args.observer}
+    given = {k: v for k, v in given.items() if v is not None}
+    return Sensors(**given) if given else None
+
+
+def _streams(seed: int) -> tuple[np.random.Generator, int]:
+    """The calibration draws' generator and the run's noise seed, from separate streams."""
+    calibration, run = np.random.SeedSequence(seed).spawn(2)
+    return np.random.default_rng(calibration), int(run.generate_state(1)[0])
 
 
 def _scenario_from_args(args: argparse.Namespace):
@@ -385,7 +419,8 @@ def _scenario_from_args(args: argparse.Namespace):
     uncertainty = Uncertainty.none() if args.no_uncertainty else Uncertainty()
     return Scenario(duration=args.duration, dt=args.dt, faults=faults, initial_state=args.x0,
                     uncertainty=uncertainty, maneuver=args.maneuver, method=args.method,
-                    output_dt=args.output_dt)
+                    output_dt=args.output_dt, sensors=sensors_from_args(args),
+                    seed=_streams(args.seed)[1])
 
 
 @command("simulate")
@@ -396,9 +431,10 @@ def _simulate(args: argparse.Namespace) -> int:
     scenario = _scenario_from_args(args)
     loop = closed_loop(model_from_args(args))
     scheme, simulator = calibrated_scheme(loop, runs=args.calibration_runs,
-                                          rng=np.random.default_rng(args.seed),
+                                          rng=_streams(args.seed)[0],
                                           maneuver=args.maneuver, duration=args.duration,
-                                          uncertainty=scenario.uncertainty)
+                                          uncertainty=scenario.uncertainty,
+                                          sensors=scenario.sensors)
     result = simulator.run(scenario)
     diagnosis = scheme.diagnose(result)
     payload = {
@@ -411,6 +447,10 @@ def _simulate(args: argparse.Namespace) -> int:
         "faults": [f"{f.kind}:{f.actuator}:{f.start}:{f.end}" for f in scenario.faults],
         "maneuver": args.maneuver,
         "threshold": {"level": scheme.threshold.level, "reference": scheme.threshold.reference},
+        "frame_rate": scenario.sensors.frame_rate if scenario.sensors else None,
+        "noise_std": list(scenario.sensors.noise_std) if scenario.sensors and
+        scenario.sensors.noise_std else None,
+        "observer": scenario.sensors.observer if scenario.sensors else "continuous",
         **diagnosis.to_dict(scenario.faults),
     }
     if args.plot:

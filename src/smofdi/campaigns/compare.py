@@ -21,12 +21,10 @@ import pandas as pd
 from tqdm import tqdm
 
 from ..closed_loop import closed_loop
-from ..detection.calibration import calibrate, calibration_scenarios
 from ..detection.scheme import build_detectors
 from ..models.hsv import HSVModel
 from .config import CampaignConfig
-from .context import nominal_uncertainty
-from .draws import draw_run, scenario_for, simulator_for
+from .draws import calibration_draws, draw_run, scenario_for, simulator_for
 
 __all__ = ["compare", "comparison_table"]
 
@@ -45,14 +43,18 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
     (run, detector). Writes ``comparison.csv``, ``comparison.json`` and ``report.html`` when
     ``out`` is given."""
     loop = closed_loop(HSVModel.build(config.vehicle, config.aero))
-    detectors = build_detectors(loop.linear, config.sigma, baselines)
+    detectors = build_detectors(loop.linear, config.sigma, baselines, sensors=config.sensors)
     nominal = loop.simulator(observers=_all_observers(detectors))
-    scenarios = calibration_scenarios(
-        config.calibration_runs, np.random.default_rng([config.seed, 2**32]),
-        duration=config.duration, dt=config.dt, maneuver=config.maneuver,
-        uncertainty=nominal_uncertainty(config))
-    detectors = calibrate(detectors, nominal, scenarios, false_alarm_rate=config.false_alarm_rate,
-                          margin=config.margin, workers=workers)
+    # every detector calibrated on the same fault-free flights, drawn like the campaign's
+    # own (dispersions, sensors) with other noise seeds
+    pool_size = workers or os.cpu_count() or 1
+    with ThreadPoolExecutor(max_workers=pool_size) as pool:
+        flights = list(pool.map(
+            lambda spec: simulator_for(spec, nominal).run(scenario_for(config, spec)),
+            calibration_draws(config)))
+    detectors = {name: detector.calibrate(flights, false_alarm_rate=config.false_alarm_rate,
+                                          margin=config.margin)
+                 for name, detector in detectors.items()}
     total = min(config.runs, runs) if runs else config.runs
 
     def one(run: int) -> list[dict]:
@@ -70,7 +72,7 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
                          "estimate_error": m.estimate_error})
         return rows
 
-    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool, \
+    with ThreadPoolExecutor(max_workers=pool_size) as pool, \
             tqdm(total=total, unit="run", disable=not progress, desc="compare",
                  dynamic_ncols=True) as bar:
         rows = []

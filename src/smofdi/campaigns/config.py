@@ -7,8 +7,10 @@ Validated on load, before any run starts; every error names the key::
     [detector]      calibration_runs, false_alarm_rate, margin, sigma
     [faults]        kinds, actuators, stuck_values, ploe_effectiveness, bias_values,
                     onset = [a, b] (uniform) or a list, fault_duration, fault_free_fraction
-    [dispersion]    initial_state_std (6), eta_amplitude = [a, b], noise_std (4),
-                    mass_scale = [a, b]
+    [dispersion]    initial_state_std (6), eta_amplitude = [a, b], mass_scale = [a, b]
+    [sensors]       noise_std (4, or 1 for all), frame_rate, bias (4), quantization (4),
+                    delay, observer ("discrete" or "continuous"); without the table the
+                    paper's ideal continuous measurement
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from pathlib import Path
 from ..datafiles import check_keys, read_toml, require_number
 from ..detection.calibration import INITIAL_SPREAD
 from ..errors import ConfigError
+from ..simulation.sensors import Sensors
 
 __all__ = ["CampaignConfig", "load_campaign", "campaign_from_dict"]
 
@@ -53,9 +56,14 @@ class CampaignConfig:
     fault_free_fraction: float = 0.2
     initial_state_std: tuple[float, ...] = INITIAL_SPREAD
     eta_amplitude: tuple[float, float] = (0.01, 0.01)
-    noise_std: tuple[float, ...] | None = None
     mass_scale: tuple[float, float] = (1.0, 1.0)
+    sensor_options: tuple[tuple[str, object], ...] = ()
     source: str = field(default="", compare=False)
+
+    @property
+    def sensors(self) -> Sensors | None:
+        """The campaign's sensors (``None``: the ideal continuous measurement)."""
+        return Sensors(**dict(self.sensor_options)) if self.sensor_options else None
 
     def digest(self) -> str:
         """Hash of everything that determines the results (not ``runs`` or the source)."""
@@ -180,17 +188,17 @@ def _faults_table(f: dict, source: str, duration: float) -> dict:
 
 
 def _dispersion_table(d: dict, source: str) -> dict:
+    if "noise_std" in d:
+        raise ConfigError("[dispersion] noise_std: sensor noise is set in the [sensors] table "
+                          "(noise_std, frame_rate, ...)")
     check_keys(d, f"{source} [dispersion]", set(),
-               {"initial_state_std", "eta_amplitude", "noise_std", "mass_scale"})
+               {"initial_state_std", "eta_amplitude", "mass_scale"})
     kw: dict = {}
     if "initial_state_std" in d:
         kw["initial_state_std"] = _numbers(d["initial_state_std"], "[dispersion] initial_state_std",
                                            size=6, nonnegative=True)
     if "eta_amplitude" in d:
         kw["eta_amplitude"] = _range(d["eta_amplitude"], "[dispersion] eta_amplitude")
-    if "noise_std" in d:
-        kw["noise_std"] = _numbers(d["noise_std"], "[dispersion] noise_std", size=4,
-                                   nonnegative=True)
     if "mass_scale" in d:
         low, high = _range(d["mass_scale"], "[dispersion] mass_scale")
         if low <= 0:
@@ -199,14 +207,41 @@ def _dispersion_table(d: dict, source: str) -> dict:
     return kw
 
 
+def _sensors_table(t: dict, source: str, duration: float) -> dict:
+    keys = ("noise_std", "frame_rate", "bias", "quantization", "delay", "observer")
+    check_keys(t, f"{source} [sensors]", set(), set(keys))
+    options = {}
+    for key in ("noise_std", "bias", "quantization"):
+        if key in t:
+            value = t[key]
+            options[key] = _numbers(value if isinstance(value, list) else [value],
+                                    f"[sensors] {key}")
+    if "frame_rate" in t:
+        options["frame_rate"] = require_number(t["frame_rate"], "[sensors] frame_rate",
+                                               positive=True)
+    if "delay" in t:
+        options["delay"] = _integer(t["delay"], "[sensors] delay", 0)
+    if "observer" in t:
+        options["observer"] = str(t["observer"])
+    try:
+        sensors = Sensors(**options)
+        sensors.check(4, duration)
+    except ValueError as exc:
+        raise ConfigError(f"[sensors] {exc}") from None
+    return {"sensor_options": tuple(sorted(options.items()))}
+
+
 def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
     """Validate a parsed campaign file, table by table."""
-    check_keys(data, source, {"campaign", "faults"}, {"model", "detector", "dispersion"})
+    check_keys(data, source, {"campaign", "faults"},
+               {"model", "detector", "dispersion", "sensors"})
     kw = _campaign_table(data["campaign"], source)
     kw.update(_model_table(data.get("model", {}), source))
     kw.update(_detector_table(data.get("detector", {}), source))
     kw.update(_faults_table(data["faults"], source, kw.get("duration", 20.0)))
     kw.update(_dispersion_table(data.get("dispersion", {}), source))
+    if "sensors" in data:
+        kw.update(_sensors_table(data["sensors"], source, kw.get("duration", 20.0)))
     return CampaignConfig(**kw, source=source)
 
 

@@ -1,26 +1,26 @@
 """What every run of a campaign shares: the designed closed loop, the FDI scheme and its
 calibrated threshold, built once per campaign configuration and process.
 
-The threshold is calibrated on fault-free runs whose draws use
-``default_rng([seed, 2**32])``, apart from every campaign run's ``default_rng([seed, run])``.
+The threshold is calibrated on fault-free runs drawn like the campaign's own (its
+initial-state spread, uncertainty and mass dispersions and sensors) as runs ``2**32 + i``,
+apart from every campaign run ``default_rng([seed, run])`` and with other noise seeds.
 """
 
 from __future__ import annotations
 
 import functools
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
-import numpy as np
-
 from ..closed_loop import ClosedLoop, closed_loop
-from ..detection.calibration import calibrated_scheme
 from ..detection.decision import Threshold
 from ..detection.scheme import FDIScheme, build_scheme
 from ..models.hsv import HSVModel
-from ..simulation import Simulator, Uncertainty
+from ..simulation import Simulator
 from .config import CampaignConfig
+from .draws import calibration_draws, scenario_for, simulator_for
 
-__all__ = ["CampaignContext", "context", "prepare", "nominal_uncertainty"]
+__all__ = ["CampaignContext", "context", "prepare"]
 
 
 @dataclass(frozen=True)
@@ -47,7 +47,7 @@ def _design(config: CampaignConfig) -> CampaignContext:
     key = _digest(config)
     if key not in _DESIGNS:
         loop = closed_loop(HSVModel.build(config.vehicle, config.aero))
-        scheme = build_scheme(loop.linear, sigma=config.sigma)
+        scheme = build_scheme(loop.linear, sigma=config.sigma, sensors=config.sensors)
         _DESIGNS[key] = CampaignContext(loop, scheme, loop.simulator(observers=scheme.observers()))
     return _DESIGNS[key]
 
@@ -55,7 +55,8 @@ def _design(config: CampaignConfig) -> CampaignContext:
 def context(config: CampaignConfig, threshold: Threshold | None = None) -> CampaignContext:
     """The shared objects of ``config`` in this process (the scheme carries ``threshold``)."""
     key = (_digest(config), None if threshold is None else (threshold.level,
-                                                             threshold.reference))
+                                                             threshold.reference,
+                                                             threshold.scale))
     if key not in _CONTEXTS:
         base = _design(config)
         _CONTEXTS[key] = base if threshold is None else replace(
@@ -63,22 +64,20 @@ def context(config: CampaignConfig, threshold: Threshold | None = None) -> Campa
     return _CONTEXTS[key]
 
 
-def nominal_uncertainty(config: CampaignConfig) -> Uncertainty:
-    """The campaign's uncertainty at the middle of its amplitude range (for calibration)."""
-    return Uncertainty((float(np.mean(config.eta_amplitude)),), (1.0,), (0.0,))
-
-
 def prepare(config: CampaignConfig) -> Threshold:
-    """Design the observers and calibrate the threshold on fault-free runs. Deterministic,
-    so it is computed once per configuration and process."""
+    """Design the observers and calibrate the threshold on the campaign's fault-free
+    calibration runs (:func:`~smofdi.campaigns.draws.calibration_draws`). Deterministic, so
+    it is computed once per configuration and process."""
     key = _digest(config)
     if key not in _THRESHOLDS:
         shared = context(config)
-        calibrated, _ = calibrated_scheme(
-            shared.loop, runs=config.calibration_runs, rng=np.random.default_rng([config.seed,
-                                                                                  2**32]),
-            maneuver=config.maneuver, duration=config.duration, dt=config.dt,
-            false_alarm_rate=config.false_alarm_rate, margin=config.margin,
-            scheme=shared.scheme, uncertainty=nominal_uncertainty(config))
-        _THRESHOLDS[key] = calibrated.threshold
+        specs = calibration_draws(config)
+
+        def fly(spec):
+            return simulator_for(spec, shared.simulator).run(scenario_for(config, spec))
+
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            results = list(pool.map(fly, specs))
+        _THRESHOLDS[key] = shared.scheme.calibrate(
+            results, false_alarm_rate=config.false_alarm_rate, margin=config.margin).threshold
     return _THRESHOLDS[key]

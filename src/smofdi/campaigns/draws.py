@@ -14,14 +14,19 @@ from ..faults import PLOE, Bias, Stuck
 from ..simulation import Scenario, Simulator, Uncertainty
 from .config import CampaignConfig
 
-__all__ = ["draw_run", "scenario_for", "simulator_for"]
+__all__ = ["draw_run", "calibration_draws", "scenario_for", "simulator_for",
+           "CALIBRATION_RUNS"]
+
+#: calibration run ``i`` is drawn as run ``CALIBRATION_RUNS + i``: apart from every campaign
+#: run (numbered below 2**32), with its own noise seed
+CALIBRATION_RUNS = 2**32
 
 
-def draw_run(config: CampaignConfig, run: int) -> dict:
-    """The parameters of run ``run``: fault, onset, initial state, dispersions."""
+def draw_run(config: CampaignConfig, run: int, fault_free: bool = False) -> dict:
+    """The parameters of run ``run``: fault, onset, initial state, dispersions, noise seed."""
     rng = np.random.default_rng([config.seed, run])
     spec: dict = {"run": run, "kind": "none", "actuator": 0, "size": np.nan, "onset": np.nan}
-    if rng.random() >= config.fault_free_fraction:
+    if rng.random() >= config.fault_free_fraction and not fault_free:
         kind = config.kinds[rng.integers(len(config.kinds))]
         values = {"stuck": config.stuck_values, "ploe": config.ploe_effectiveness,
                   "bias": config.bias_values}[kind]
@@ -37,6 +42,13 @@ def draw_run(config: CampaignConfig, run: int) -> dict:
     return spec
 
 
+def calibration_draws(config: CampaignConfig) -> list[dict]:
+    """The fault-free runs that calibrate the campaign's threshold: the campaign's own
+    dispersions (initial state, uncertainty, mass) and sensors, other noise seeds."""
+    return [draw_run(config, CALIBRATION_RUNS + i, fault_free=True)
+            for i in range(config.calibration_runs)]
+
+
 def scenario_for(config: CampaignConfig, spec: dict) -> Scenario:
     """The scenario of a drawn run."""
     faults = ()
@@ -49,7 +61,7 @@ def scenario_for(config: CampaignConfig, spec: dict) -> Scenario:
     return Scenario(duration=config.duration, dt=config.dt, faults=faults,
                     initial_state=tuple(spec[f"x0_{j}"] for j in range(6)),
                     uncertainty=Uncertainty((spec["eta_amplitude"],), (1.0,), (0.0,)),
-                    noise_std=config.noise_std, seed=spec["noise_seed"],
+                    sensors=config.sensors, seed=spec["noise_seed"],
                     maneuver=config.maneuver, record_every=1, label=f"run {spec['run']}")
 
 

@@ -26,11 +26,12 @@ from .store import CampaignStore, chunk_ids
 __all__ = ["run_campaign", "remote_chunk"]
 
 
-def remote_chunk(config_dict: dict, threshold: tuple[float, float], runs: list[int]):
-    """A chunk's rows on a Dask worker (the configuration travels as plain data)."""
+def remote_chunk(config_dict: dict, threshold: dict, runs: list[int]):
+    """A chunk's rows on a Dask worker (the configuration and threshold travel as plain
+    data)."""
     config = CampaignConfig(**{k: tuple(v) if isinstance(v, list) else v
                                for k, v in config_dict.items()})
-    return execute_chunk(config, Threshold(*threshold), runs, workers=1)
+    return execute_chunk(config, Threshold(**threshold), runs, workers=1)
 
 
 def _run_local(config, threshold, todo, store, bar, workers):
@@ -53,7 +54,7 @@ def _run_dask(config, threshold, todo, store, bar, scheduler):
 
     with Client(scheduler) as client:
         payload = config.to_dict()
-        futures = {client.submit(remote_chunk, payload, (threshold.level, threshold.reference),
+        futures = {client.submit(remote_chunk, payload, threshold.to_dict(),
                                  list(r), key=f"smofdi-{config.digest()}-{k}", retries=3): k
                    for k, r in todo}
         for future in as_completed(futures):

@@ -74,7 +74,7 @@ class CampaignStore:
             return Threshold(**existing["threshold"])
         self.chunks.mkdir(parents=True, exist_ok=True)
         manifest = {"config": config.to_dict(), "digest": config.digest(), "runs": runs,
-                    "threshold": {"level": threshold.level, "reference": threshold.reference}}
+                    "threshold": threshold.to_dict()}
         self._atomic(self.folder / "campaign.json", json.dumps(manifest, indent=2).encode())
         return threshold
 

@@ -82,12 +82,16 @@ def luenberger(A, B=None, C=None, poles=None, name: str = "luenberger") -> Linea
 def kalman(A, B=None, C=None, D=None, process_noise=1.0, measurement_noise=1e-6,
            name: str = "kalman") -> LinearObserver:
     """Steady-state Kalman filter: process noise of intensity ``process_noise`` through ``D``,
-    white measurement noise of intensity ``measurement_noise`` on each output."""
+    white measurement noise of intensity ``measurement_noise`` on each output (a number for
+    all, or one per output)."""
     A, B, C, D = _check(A, B, C, D)
     if D.shape[1] == 0:
         raise DesignError("the Kalman filter needs the process-noise distribution D")
     Qn = np.atleast_2d(process_noise) * np.eye(D.shape[1])
-    Rn = np.atleast_2d(measurement_noise) * np.eye(C.shape[0])
+    intensity = np.broadcast_to(np.asarray(measurement_noise, float), (C.shape[0],))
+    if not np.all(np.isfinite(intensity) & (intensity > 0)):
+        raise DesignError(f"measurement_noise must be positive, got {measurement_noise!r}")
+    Rn = np.diag(intensity)
     try:
         L, _, poles = control.lqe(A, D, C, Qn, Rn)
     except Exception as exc:  # python-control raises several types for a bad pair

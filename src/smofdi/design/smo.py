@@ -24,6 +24,7 @@ import numpy as np
 
 from ..errors import ConditionError, DesignError
 from ..models.linear_system import system_matrices
+from ..observers.discrete import boundary_layer
 from ..observers.form import ObserverForm, step_limit
 from .canonical import CanonicalForm, canonical_form
 from .conditions import check_detectable, check_ranks, unobservable_modes
@@ -121,6 +122,8 @@ class SMODesign:
     sliding_poles : eig(A11 + L0 A21)   error_poles : eig(A - L C)
     invariant_zeros : zeros of (A, E, C)
     bounds : the tau, kappa, Theta, rho0 used for rho
+    frame_rate : the flight computer's frame rate the boundary layer is designed for
+        (``None``: the continuous-time observer of the paper)
     """
 
     A: np.ndarray
@@ -142,6 +145,7 @@ class SMODesign:
     invariant_zeros: np.ndarray
     bounds: dict = field(default_factory=dict)
     name: str = "smo"
+    frame_rate: float | None = None
 
     @property
     def E2(self) -> np.ndarray:
@@ -214,7 +218,7 @@ class SMODesign:
                     for key in keys}
 
         payload = table(self, ("T2", "L", "G", "W", "rho", "sigma", "sliding_poles",
-                               "error_poles", "invariant_zeros"))
+                               "error_poles", "invariant_zeros", "frame_rate"))
         payload["canonical"] = table(self.canonical, ("T1", "A_bar", "B_bar", "C_bar", "D_bar",
                                                       "E_bar"))
         payload["lmi"] = table(self.lmi, ("P1", "P2", "L0", "lv", "gamma", "margin", "solver",
@@ -339,7 +343,7 @@ def design_smo(A, B=None, C=None, D=None, *, unknown_input="actuators",
                rho: float | None = None, sigma: float = 0.001, bounds: dict | None = None,
                solver: str | None = None, lv_rate: float | None = None, eps: float = 1e-6,
                pole_radius: float = 20.0, decay_rate: float | None = None, name: str = "smo",
-               uncertainty=None) -> SMODesign:
+               uncertainty=None, frame_rate: float | None = None) -> SMODesign:
     """Design the sliding mode observer of Section 3 for ``(A, B, C, D)``.
 
     Parameters
@@ -357,6 +361,10 @@ def design_smo(A, B=None, C=None, D=None, *, unknown_input="actuators",
     pole_radius : sliding poles are placed in the disk ``|s| <= pole_radius`` [rad/s]
     decay_rate : and left of ``Re s = -decay_rate`` (default: 0.5 rad/s, or half the slowest
         invariant zero). A weakly observable mode needs large gains to be moved far.
+    frame_rate : [Hz] run as a discrete-time observer at this frame rate: ``sigma`` is raised
+        to the chatter-free boundary layer of that frame,
+        ``2 rho (e^{aT} - 1) / a`` (``l_v = -a I``, ``T = 1 / frame_rate``; derived in
+        :mod:`smofdi.observers.discrete`)
 
     Raises
     ------
@@ -398,10 +406,16 @@ def design_smo(A, B=None, C=None, D=None, *, unknown_input="actuators",
     T2, L, G, sliding_poles = _gains(form, lmi)
     W = np.linalg.pinv(form.E2)  # g_hat = E2^+ nu on the sliding surface
     rho = _switching_gain(form, residual, used) if rho is None else float(rho)
+    if frame_rate is not None:
+        if not (np.isfinite(frame_rate) and frame_rate > 0):
+            raise DesignError(f"frame_rate must be a positive number of Hz, got {frame_rate}")
+        a = float(np.max(-np.linalg.eigvals(lmi.lv).real))
+        sigma = max(float(sigma), boundary_layer(rho, a, 1.0 / frame_rate))
+        frame_rate = float(frame_rate)
     for array in (A, B, C, D, E, T2, L, G, W, *(getattr(form, f) for f in (
             "T1", "A_bar", "B_bar", "C_bar", "D_bar", "E_bar", "E2", "N_E"))):
         array.setflags(write=False)
     return SMODesign(A=A, B=B, C=C, D=D, E=E, unknown_input=choice, canonical=form, lmi=lmi,
                      T2=T2, L=L, G=G, rho=rho, sigma=float(sigma), W=W,
                      sliding_poles=sliding_poles, error_poles=np.linalg.eigvals(A - L @ C),
-                     invariant_zeros=zeros, bounds=used, name=name)
+                     invariant_zeros=zeros, bounds=used, name=name, frame_rate=frame_rate)

@@ -2,8 +2,9 @@
 campaigns, the observer comparison and the paper study calibrate their detectors.
 
 Every detector is calibrated on the same fault-free runs (random initial states, the given
-uncertainty, manoeuvre and noise), so that detectors compared against each other see the
-same flights, and each run's draws come from the caller's generator.
+uncertainty, manoeuvre and sensors, each run with its own noise seed), so that detectors
+compared against each other see the same flights, and each run's draws come from the
+caller's generator. Evaluate false alarms on runs with other noise seeds than these.
 """
 
 from __future__ import annotations
@@ -30,19 +31,19 @@ def random_initial_state(rng: np.random.Generator, spread=INITIAL_SPREAD
 def calibration_scenarios(runs: int, rng: np.random.Generator, *, duration: float = 20.0,
                           dt: float = 0.01, maneuver: str = "none",
                           uncertainty: Uncertainty | None = None, spread=INITIAL_SPREAD,
-                          noise_std=None) -> list[Scenario]:
-    """``runs`` fault-free scenarios with random initial states (and noise seeds) drawn
-    from ``rng``."""
+                          sensors=None) -> list[Scenario]:
+    """``runs`` fault-free scenarios with random initial states (and, with ``sensors``,
+    noise seeds) drawn from ``rng``."""
     if runs < 1:
         raise ValueError(f"calibration needs at least one run, got {runs}")
     uncertainty = uncertainty or Uncertainty()
     scenarios = []
     for _ in range(runs):
         x0 = random_initial_state(rng, spread)
-        seed = int(rng.integers(2**31)) if noise_std is not None else 0
+        seed = int(rng.integers(2**31)) if sensors is not None else 0
         scenarios.append(Scenario(duration=duration, dt=dt, initial_state=x0,
                                   uncertainty=uncertainty, maneuver=maneuver,
-                                  noise_std=noise_std, seed=seed))
+                                  sensors=sensors, seed=seed))
     return scenarios
 
 
@@ -58,15 +59,16 @@ def calibrate(detectors: dict, runner, scenarios, *, false_alarm_rate: float = 0
 def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver: str = "none",
                       duration: float = 20.0, uncertainty: Uncertainty | None = None,
                       false_alarm_rate: float = 0.01, margin: float = 2.0, scheme=None,
-                      dt: float = 0.01, spread=INITIAL_SPREAD, noise_std=None):
+                      dt: float = 0.01, spread=INITIAL_SPREAD, sensors=None):
     """The FDI scheme of ``loop`` (a :class:`smofdi.closed_loop.ClosedLoop`), its threshold
-    calibrated on ``runs`` fault-free flights, and the simulator that carries its observers.
-    """
-    scheme = scheme or build_scheme(loop.linear)
+    calibrated on ``runs`` fault-free flights with ``sensors``, and the simulator that
+    carries its observers. With sensors that run the observers by frames the scheme is
+    designed for that frame rate."""
+    scheme = scheme or build_scheme(loop.linear, sensors=sensors)
     simulator = loop.simulator(observers=scheme.observers())
     scenarios = calibration_scenarios(runs, rng, duration=duration, dt=dt, maneuver=maneuver,
                                       uncertainty=uncertainty, spread=spread,
-                                      noise_std=noise_std)
+                                      sensors=sensors)
     calibrated = calibrate({"scheme": scheme}, simulator, scenarios,
                            false_alarm_rate=false_alarm_rate, margin=margin)
     return calibrated["scheme"], simulator

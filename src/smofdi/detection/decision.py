@@ -19,6 +19,8 @@ def command_activity(t: np.ndarray, u_c: np.ndarray, window: float) -> np.ndarra
 @dataclass(frozen=True)
 class Threshold:
     """``J_th(t) = level * (1 + activity(t) / reference)``; ``reference = inf`` is fixed.
+    ``scale`` holds the fault-free spread of each residual channel that the ``whitened``
+    evaluation divides by, calibrated with the level.
 
     The adaptive form scales the threshold with the commanded input, so that a PLOE fault,
     whose signature is proportional to ``u_c``, is judged against what the actuator was asked
@@ -27,6 +29,15 @@ class Threshold:
 
     level: float
     reference: float = np.inf
+    scale: tuple[float, ...] | None = None  # channel scales of the ``whitened`` evaluation
+
+    def __post_init__(self):
+        if self.scale is not None:
+            object.__setattr__(self, "scale", tuple(float(v) for v in self.scale))
+
+    def to_dict(self) -> dict:
+        return {"level": self.level, "reference": self.reference,
+                "scale": list(self.scale) if self.scale is not None else None}
 
     @property
     def adaptive(self) -> bool:
@@ -80,7 +91,7 @@ def decide(t: np.ndarray, evaluated: np.ndarray, threshold: np.ndarray, *, resid
 
 
 def calibrate_threshold(peaks: np.ndarray, false_alarm_rate: float, margin: float = 1.2,
-                        reference: float = np.inf) -> Threshold:
+                        reference: float = np.inf, scale=None) -> Threshold:
     """Threshold from the peak (normalised) residual of fault-free runs.
 
     ``peaks`` holds, for each fault-free run, ``max_t r(t) / (1 + activity(t)/reference)``
@@ -94,4 +105,4 @@ def calibrate_threshold(peaks: np.ndarray, false_alarm_rate: float, margin: floa
     if not 0.0 <= false_alarm_rate < 1.0:
         raise ValueError(f"false_alarm_rate must lie in [0, 1), got {false_alarm_rate}")
     quantile = np.quantile(peaks, 1.0 - false_alarm_rate, method="higher")
-    return Threshold(level=float(quantile * margin), reference=reference)
+    return Threshold(level=float(quantile * margin), reference=reference, scale=scale)

@@ -7,10 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["injection_residual", "unmatched_residual", "output_residual", "moving_rms",
-           "low_pass", "evaluate", "EVALUATIONS", "uncertainty_columns"]
+__all__ = ["injection_residual", "injection_vector", "unmatched_residual", "output_residual",
+           "moving_rms", "moving_mean", "low_pass", "evaluate", "whitened", "EVALUATIONS",
+           "uncertainty_columns"]
 
-EVALUATIONS = ("norm", "rms", "filter")
+#: residual evaluations: of the residual's norm (``norm``, ``rms``, ``filter``), or of the
+#: residual vector (``whitened``: see :func:`whitened`)
+EVALUATIONS = ("norm", "rms", "filter", "whitened")
 
 
 def uncertainty_columns(design) -> np.ndarray:
@@ -19,15 +22,21 @@ def uncertainty_columns(design) -> np.ndarray:
     return np.arange(len(design.unknown_input.actuators), q)
 
 
-def injection_residual(observer, design) -> np.ndarray:
-    """``||nu - E2_eta g_hat_eta||``: the equivalent output injection less the part that the
-    design attributes to the uncertainty ``eta`` (all of ``nu`` when ``eta`` is not an unknown
-    input). Zero in the ideal fault-free case; a fault on any actuator raises it."""
+def injection_vector(observer, design) -> np.ndarray:
+    """``nu - E2_eta g_hat_eta`` (T, p): the equivalent output injection less the part that
+    the design attributes to the uncertainty ``eta`` (all of ``nu`` when ``eta`` is not an
+    unknown input)."""
     columns = uncertainty_columns(design)
     nu = observer.nu
     if columns.size:
         nu = nu - observer.fault_estimate[:, columns] @ design.E2[:, columns].T
-    return np.linalg.norm(nu, axis=1)
+    return nu
+
+
+def injection_residual(observer, design) -> np.ndarray:
+    """``||nu - E2_eta g_hat_eta||`` (:func:`injection_vector`). Zero in the ideal fault-free
+    case; a fault on any actuator raises it."""
+    return np.linalg.norm(injection_vector(observer, design), axis=1)
 
 
 def unmatched_residual(observer, design) -> np.ndarray:
@@ -43,12 +52,37 @@ def output_residual(observer) -> np.ndarray:
 
 
 def _window_sums(t, values, window):
+    """Time-weighted mean of ``values`` (T,) or (T, k) over ``[t - window, t]``."""
     dt = np.diff(t, prepend=t[0])
-    area = np.cumsum(values * dt)
+    weights = dt if values.ndim == 1 else dt[:, None]
+    area = np.cumsum(values * weights, axis=0)
     start = np.searchsorted(t, t - window, side="left")
     span = t - t[start]
     total = area - area[start]
+    if values.ndim > 1:
+        span = span[:, None]
     return np.where(span > 0, total / np.where(span > 0, span, 1.0), values)
+
+
+def moving_mean(t: np.ndarray, signal: np.ndarray, window: float) -> np.ndarray:
+    """Mean over the trailing window ``[t - window, t]`` (time-weighted), per column."""
+    if window <= 0:
+        raise ValueError(f"window must be positive, got {window}")
+    return _window_sums(t, np.asarray(signal, float), window)
+
+
+def whitened(t: np.ndarray, vector: np.ndarray, window: float, scale=None) -> np.ndarray:
+    """``|| mean_window(r) / s ||``: the residual vector ``r`` (T, k) averaged over the
+    trailing window, each channel divided by its fault-free spread ``s`` (k,), then the norm.
+
+    For noisy measurements: white noise in ``r`` averages down as ``1/sqrt(window)`` while a
+    fault's persistent offset does not (the window mean is the matched filter of a step), and
+    the scaling weighs each channel by its own noise, so that a quiet channel is not buried by
+    a noisy one (the statistic is chi-distributed when the channels are independent)."""
+    mean = moving_mean(t, vector, window)
+    if scale is not None:
+        mean = mean / np.asarray(scale, float)
+    return np.linalg.norm(mean, axis=1)
 
 
 def moving_rms(t: np.ndarray, signal: np.ndarray, window: float) -> np.ndarray:
@@ -73,8 +107,9 @@ def low_pass(t: np.ndarray, signal: np.ndarray, time_constant: float) -> np.ndar
 
 def evaluate(t: np.ndarray, signal: np.ndarray, method: str = "rms", window: float = 0.05
              ) -> np.ndarray:
-    """Residual evaluation function: ``norm`` (instantaneous), ``rms`` (moving window) or
-    ``filter`` (first-order, time constant ``window``)."""
+    """Residual evaluation function of a residual's norm: ``norm`` (instantaneous), ``rms``
+    (moving window) or ``filter`` (first-order, time constant ``window``); ``whitened``
+    evaluates the residual vector (:func:`whitened`)."""
     if method == "norm":
         return np.abs(np.asarray(signal, float))
     if method == "rms":

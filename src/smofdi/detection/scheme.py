@@ -20,20 +20,27 @@ from .decision import Alarm, Threshold, calibrate_threshold, command_activity, d
 from .estimation import FaultEstimate, estimate_fault
 from .isolation import Isolation, isolate
 from .metrics import RunMetrics, run_metrics
-from .residuals import evaluate, injection_residual, output_residual
+from .residuals import evaluate, injection_vector, moving_mean, whitened
 
 __all__ = ["DetectorSettings", "Diagnosis", "FDIScheme", "ResidualDetector", "build_scheme",
-           "build_detectors", "DETECTOR_BOUNDS"]
+           "build_detectors", "for_sensors", "DETECTOR_BOUNDS", "FRAME_BOUNDS"]
 
 #: Bounds of eq. (24) for the HSV observers: faults (with the loop's reaction) up to 0.1 rad.
 DETECTOR_BOUNDS = {"tau": 0.1, "kappa": 0.01, "Theta": 0.01, "rho0": 0.01}
+#: For observers run by frames: faults with the loop's reaction up to 0.3 rad (a stuck
+#: surface at 0.006 rad leaves the LQR commanding 0.15 rad on the others). At a frame rate
+#: the boundary layer scales with rho (sigma ~ 2 rho T), so the noise gain rho / sigma is
+#: set by the frame and a larger rho costs nothing; in continuous time it would shorten the
+#: observers' integration step in proportion.
+FRAME_BOUNDS = {**DETECTOR_BOUNDS, "tau": 0.3}
 
 
 @dataclass(frozen=True)
 class DetectorSettings:
     """Decision settings (times in s).
 
-    evaluation, window : residual evaluation (``rms`` over 0.05 s)
+    evaluation, window : residual evaluation (``rms`` over 0.05 s; with noisy sensors
+        ``whitened`` over 0.2 s, see :func:`for_sensors`)
     arming_time : alarms are ignored before it (observer start-up transient)
     persistence : the threshold must be exceeded this long
     latch : keep the first alarm only
@@ -96,17 +103,47 @@ class Diagnosis:
         }
 
 
+def for_sensors(sensors) -> DetectorSettings:
+    """The decision settings for ``sensors`` (a :class:`smofdi.simulation.Sensors` or
+    ``None``): the paper's (``rms`` over 0.05 s) without noise; with noise the ``whitened``
+    window mean over 0.2 s, which averages white noise down by ``sqrt(0.2 s x frame rate)``
+    (4.5x at 100 Hz) and keeps a fault's step, with persistence of two frames."""
+    if sensors is None or sensors.noise_std is None or not any(sensors.noise_std):
+        return DetectorSettings()
+    return DetectorSettings(evaluation="whitened", window=0.2,
+                            persistence=2.0 * sensors.period)
+
+
 class _Thresholded:
     """Residual evaluation, calibration and alarms shared by every detector."""
 
-    def raw_residual(self, result) -> np.ndarray:  # pragma: no cover - overridden
+    def residual_vector(self, result) -> np.ndarray:  # pragma: no cover - overridden
         raise NotImplementedError
 
-    def evaluate(self, result) -> tuple[np.ndarray, np.ndarray]:
-        """``(evaluated residual, command activity)`` of a run, time first."""
+    def raw_residual(self, result) -> np.ndarray:
+        return np.linalg.norm(self.residual_vector(result), axis=1)
+
+    def evaluate(self, result, scale=None) -> tuple[np.ndarray, np.ndarray]:
+        """``(evaluated residual, command activity)`` of a run, time first (``scale``: the
+        channel scales of the ``whitened`` evaluation, default the threshold's)."""
         s = self.settings
-        return (evaluate(result.t, self.raw_residual(result), s.evaluation, s.window),
-                command_activity(result.t, result.u_c, s.activity_window))
+        if s.evaluation == "whitened":
+            if scale is None and self.threshold is not None:
+                scale = self.threshold.scale
+            residual = whitened(result.t, self.residual_vector(result), s.window, scale)
+        else:
+            residual = evaluate(result.t, self.raw_residual(result), s.evaluation, s.window)
+        return residual, command_activity(result.t, result.u_c, s.activity_window)
+
+    def channel_spread(self, results) -> tuple[float, ...]:
+        """Each channel's RMS of the window-mean residual over fault-free ``results`` after
+        the arming time: the scale of the ``whitened`` evaluation."""
+        s = self.settings
+        means = [moving_mean(r.t, self.residual_vector(r), s.window)[r.t >= s.arming_time]
+                 for r in results]
+        spread = np.sqrt(np.mean(np.concatenate(means) ** 2, axis=0))
+        floor = 1e-3 * max(float(np.max(spread)), 1e-300)  # a channel the design zeroes
+        return tuple(float(v) for v in np.maximum(spread, floor))
 
     def alarms(self, result) -> tuple[np.ndarray, np.ndarray, list[Alarm]]:
         if self.threshold is None:
@@ -118,9 +155,9 @@ class _Thresholded:
                         arming_time=s.arming_time, persistence=s.persistence, latch=s.latch)
         return residual, threshold, alarms
 
-    def peak(self, result, reference: float = np.inf) -> float:
+    def peak(self, result, reference: float = np.inf, scale=None) -> float:
         """Largest normalised residual after the arming time (for calibration)."""
-        residual, activity = self.evaluate(result)
+        residual, activity = self.evaluate(result, scale)
         armed = result.t >= self.settings.arming_time
         if not np.any(armed):
             raise ValueError(f"a calibration run must last longer than the arming time "
@@ -140,8 +177,13 @@ class _Thresholded:
         if any(r.scenario is not None and r.scenario.faults for r in results):
             raise ValueError("calibration runs must be fault-free")
         ref = reference if adaptive else np.inf
-        peaks = [self.peak(r, ref) for r in results]
-        return replace(self, threshold=calibrate_threshold(peaks, false_alarm_rate, margin, ref))
+        scale = None
+        if self.settings.evaluation == "whitened":
+            self.peak(results[0], ref)  # refuses runs shorter than the arming time
+            scale = self.channel_spread(results)
+        peaks = [self.peak(r, ref, scale) for r in results]
+        return replace(self, threshold=calibrate_threshold(peaks, false_alarm_rate, margin, ref,
+                                                           scale))
 
 
 @dataclass(frozen=True)
@@ -160,8 +202,8 @@ class FDIScheme(_Thresholded):
     def observers(self) -> list[SMODesign]:
         return [self.detector] + [self.bank[i] for i in sorted(self.bank)]
 
-    def raw_residual(self, result) -> np.ndarray:
-        return injection_residual(result.observers[self.detector.name], self.detector)
+    def residual_vector(self, result) -> np.ndarray:
+        return injection_vector(result.observers[self.detector.name], self.detector)
 
     def diagnose(self, result) -> Diagnosis:
         """Detect, isolate and estimate from one simulation result."""
@@ -197,8 +239,8 @@ class ResidualDetector(_Thresholded):
     def observers(self) -> list:
         return [self.observer]
 
-    def raw_residual(self, result) -> np.ndarray:
-        return output_residual(result.observers[self.observer.name])
+    def residual_vector(self, result) -> np.ndarray:
+        return result.observers[self.observer.name].e_y
 
     def diagnose(self, result) -> Diagnosis:
         residual, threshold, alarms = self.alarms(result)
@@ -215,45 +257,60 @@ def _choose_detector_input(A, B, C, D) -> str:
 
 def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
                  settings: DetectorSettings | None = None, detector_input: str | None = None,
-                 solver: str | None = None, decay_rate: float | None = 0.05) -> FDIScheme:
+                 solver: str | None = None, decay_rate: float | None = 0.5,
+                 sensors=None) -> FDIScheme:
     """The scheme for a linear design model (``A, B, C, D`` attributes).
 
     The detector takes the largest feasible unknown-input set that includes ``eta`` (the
     paper's all-actuator choice fails the conditions on the shipped models); the bank has one
     observer per actuator with ``actuators:i+uncertainty`` (or ``actuators:i``) where feasible.
-    ``decay_rate`` bounds the sliding motion's decay from below; the default 0.05 rad/s keeps
-    the gains on weakly observable states (the HSV's gamma_v) moderate.
+    ``decay_rate`` bounds the sliding motion's decay from below: 0.5 rad/s brings an initial
+    error of 0.005 rad in the unmeasured beta and gamma_v below 1e-3 rad within 5 s (the
+    paper's Fig. 2 claim; 0.05 rad/s left gamma_v 2.4 deg off at 20 s). With ``sensors``
+    that run the observers by frames (:class:`smofdi.simulation.Sensors`), every SMO is
+    designed for that frame rate (its boundary layer, see
+    :mod:`smofdi.observers.discrete`) and the settings default to :func:`for_sensors`.
     """
     A, B, C, D = linear.A, linear.B, linear.C, linear.D
-    bounds = {**DETECTOR_BOUNDS, **(bounds or {})}
+    rate = sensors.frame_rate if sensors is not None and sensors.discrete else None
+    bounds = {**(DETECTOR_BOUNDS if rate is None else FRAME_BOUNDS), **(bounds or {})}
     spec = detector_input or _choose_detector_input(A, B, C, D)
-    detector = design_smo(A, B, C, D, unknown_input=spec, sigma=sigma, bounds=bounds,
-                          solver=solver, decay_rate=decay_rate, name="smo")
+    options = {"sigma": sigma, "bounds": bounds, "solver": solver, "decay_rate": decay_rate,
+               "frame_rate": rate}
+    detector = design_smo(A, B, C, D, unknown_input=spec, name="smo", **options)
     bank = {}
     for i in range(1, B.shape[1] + 1):
         for candidate in (f"actuators:{i}+uncertainty", f"actuators:{i}"):
             try:
-                bank[i] = design_smo(A, B, C, D, unknown_input=candidate, sigma=sigma,
-                                     bounds=bounds, solver=solver, decay_rate=decay_rate,
-                                     name=f"smo_{i}")
+                bank[i] = design_smo(A, B, C, D, unknown_input=candidate, name=f"smo_{i}",
+                                     **options)
                 break
             except ValueError:
                 continue
-    return FDIScheme(detector, bank, settings or DetectorSettings())
+    return FDIScheme(detector, bank, settings or for_sensors(sensors))
 
 
-def build_detectors(linear, sigma: float = 1e-3, baselines: dict | None = None) -> dict:
+def build_detectors(linear, sigma: float = 1e-3, baselines: dict | None = None,
+                    sensors=None) -> dict:
     """``{name: detector}`` for the linear design model ``linear``: the SMO scheme and the
     three baselines of :mod:`smofdi.design.baselines` (override any of the baselines by
-    passing ``baselines={"luenberger": observer, ...}``)."""
+    passing ``baselines={"luenberger": observer, ...}``). With noisy ``sensors`` the Kalman
+    filter is designed for their noise (per-sample variance ``std^2`` at frame ``T`` is the
+    intensity ``std^2 T`` of continuous white noise) and every detector evaluates its
+    residual as :func:`for_sensors` says."""
     lin = linear
-    scheme = build_scheme(lin, sigma=sigma)
+    scheme = build_scheme(lin, sigma=sigma, sensors=sensors)
+    measurement = 1e-6
+    if sensors is not None and sensors.noise_std is not None and any(sensors.noise_std):
+        std = np.broadcast_to(np.asarray(sensors.noise_std, float), (lin.C.shape[0],))
+        measurement = np.maximum(std, 1e-9) ** 2 * sensors.period
     observers = {"luenberger": luenberger(lin.A, lin.B, lin.C),
-                 "kalman": kalman(lin.A, lin.B, lin.C, lin.D),
+                 "kalman": kalman(lin.A, lin.B, lin.C, lin.D, measurement_noise=measurement),
                  "uio": unknown_input_observer(lin.A, lin.B, lin.C, lin.D)}
     observers.update(baselines or {})
     detectors = {"smo": scheme}
     for name, observer in observers.items():
         detectors[name] = ResidualDetector(replace(observer, name=name,
-                                                   form=replace(observer.form, name=name)))
+                                                   form=replace(observer.form, name=name)),
+                                           settings=scheme.settings)
     return detectors

@@ -200,14 +200,16 @@ def observers_rhs(s, offset, uc, y, bank, ws, ds, signals, derivative, record
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank, ws, ds, signals,
-                mode):  # pragma: no cover
+def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank, frames, ws,
+                    ds, signals, mode):  # pragma: no cover
     """The closed-loop derivative ``ds`` and the signals of one sample.
 
     ``mode``: ``DERIVATIVE`` (a Runge-Kutta stage: signals only as far as the derivative
     needs them), ``BOTH``, or ``SIGNALS`` (a recorded sample: no derivative). ``exo`` holds
     the exogenous inputs ``[u, g, eta]`` at ``t`` (empty: none); ``bank`` is ``None`` for a
-    loop without observers, which compiles a specialisation without their code.
+    loop without observers, which compiles a specialisation without their code. With
+    ``frames`` (a :class:`~smofdi.simulation.records.FrameRecord`, the sampled-data loop) the
+    command is the one held over the frame, ``frames.hold``.
     """
     x_op, u_op, K, C, D = loop.x_op, loop.u_op, loop.K, loop.C, loop.D
     xt, xref, uc, lam, f, u_abs = ws.xt, ws.xref, ws.uc, ws.lam, ws.f, ws.u_abs
@@ -220,12 +222,16 @@ def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank
     for j in range(n):
         xt[j] = s[j] - x_op[j]
     # the reference switches only between steps: evaluate it just inside the current step
-    reference_state(tm + (t - tm) * (1.0 - 1e-9), scenario.reference, xref)
-    for i in range(m):  # u_c = -K (x~ - x_ref) + u_ext
-        acc = exo[i] if has_exo else 0.0
-        for j in range(n):
-            acc -= K[i, j] * (xt[j] - xref[j])
-        uc[i] = acc
+    if frames is None:
+        reference_state(tm + (t - tm) * (1.0 - 1e-9), scenario.reference, xref)
+        for i in range(m):  # u_c = -K (x~ - x_ref) + u_ext
+            acc = exo[i] if has_exo else 0.0
+            for j in range(n):
+                acc -= K[i, j] * (xt[j] - xref[j])
+            uc[i] = acc
+    else:  # zero-order hold of the flight computer's command
+        for i in range(m):
+            uc[i] = frames.hold[i]
     fault_effect(tm, t, scenario.faults, u_op, actuators.position, lam, f)
     limit = actuators.saturation
     for i in range(m):
@@ -275,6 +281,71 @@ def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank
     if bank is not None:
         observers_rhs(s, n + (m if has_actuator else 0), uc, ws.y, bank, ws, ds, signals,
                       derivative, mode != DERIVATIVE)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def frame_update(j, t, s, exo, loop, scenario, frames, ws, signals):  # pragma: no cover
+    """Frame ``j`` of the flight computer at time ``t`` (plant state ``s``): sample the
+    sensors (bias, noise, quantisation, delay), advance every discrete-time observer to this
+    frame, evaluate their output errors and injections (eq. (11)), and compute the command
+    held over the next frame, ``u_c = -K (x~ - x_ref) + u_ext``.
+
+    The observers' update is the exact discretisation of ``z' = F z + Bu u_c + Ky y + Gn nu``
+    over the frame with ``u_c`` and ``nu`` held and ``y`` linear between the two frames'
+    samples (first-order hold): ``z_j = Phi z_{j-1} + Gu u_{j-1} + Gy0 y_{j-1} + Gy1 y_j +
+    Gn nu_{j-1}`` (see :func:`smofdi.observers.discrete.discretise`).
+    """
+    x_op, u_op, K, C = loop.x_op, loop.u_op, loop.K, loop.C
+    n, m, p = x_op.shape[0], u_op.shape[0], C.shape[0]
+    xt, xref, y = ws.xt, ws.xref, frames.y
+    for i in range(n):
+        xt[i] = s[i] - x_op[i]
+    slots = frames.ring.shape[0]  # delay + 1
+    slot = j % slots
+    for r in range(p):  # y = q(C x~ + b + v_j)
+        acc = frames.errors[j, r]
+        for i in range(n):
+            acc += C[r, i] * xt[i]
+        step = frames.quantization[r]
+        if step > 0.0:
+            acc = step * np.floor(acc / step + 0.5)
+        frames.ring[slot, r] = acc
+    source = (j - (slots - 1)) % slots if j >= slots - 1 else 0  # y_{j-d}; y_0 before frame d
+    for r in range(p):
+        y[r] = frames.ring[source, r]
+    bank = frames.bank
+    if j > 0:
+        z, znew = frames.z, frames.znew
+        offset = 0
+        for o in range(bank.nz.shape[0]):
+            nz = bank.nz[o]
+            for q in range(nz):
+                acc = 0.0
+                for qq in range(nz):
+                    acc += bank.F[o, q, qq] * z[offset + qq]
+                for i in range(m):
+                    acc += bank.Bu[o, q, i] * frames.u_prev[i]
+                for r in range(p):
+                    acc += (bank.Ky[o, q, r] * frames.y_prev[r] + frames.Ky1[o, q, r] * y[r]
+                            + bank.Gn[o, q, r] * frames.nu[o, r])
+                znew[offset + q] = acc
+            offset += nz
+        for i in range(offset):
+            z[i] = znew[i]
+    observers_rhs(frames.z, 0, frames.hold, y, bank, ws, frames.znew, signals, False, True)
+    for o in range(bank.nz.shape[0]):
+        for r in range(p):
+            frames.nu[o, r] = signals.nu[o, r]
+    reference_state(t, scenario.reference, xref)
+    has_exo = exo.shape[0] > 0
+    for i in range(m):
+        acc = exo[i] if has_exo else 0.0
+        for k in range(n):
+            acc -= K[i, k] * (xt[k] - xref[k])
+        frames.hold[i] = acc
+        frames.u_prev[i] = acc
+    for r in range(p):
+        frames.y_prev[r] = y[r]
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -364,7 +435,7 @@ def _dense_state(s, Q, degree, theta, out):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True, _nrt=False)
-def integrate(plant, loop, scenario, actuators, bank, grid, method, buffers, out
+def integrate(plant, loop, scenario, actuators, bank, frames, grid, method, buffers, out
               ):  # pragma: no cover
     """Integrate one run on ``grid.t`` with the tableau that the record ``method`` selects
     (:func:`method_record`); record at ``grid.t_out``.
@@ -377,6 +448,13 @@ def integrate(plant, loop, scenario, actuators, bank, grid, method, buffers, out
     previous step's last (first same as last) where nothing changes between them: no
     breakpoint and no observers (the noise is held per step). Returns
     ``(status, recorded, t_end)``.
+
+    With ``frames`` (:class:`~smofdi.simulation.records.FrameRecord`; ``bank`` is then
+    ``None``) the loop is sampled data: at every grid point that is a frame time,
+    :func:`frame_update` runs the flight computer (sensors, discrete-time observers, the
+    command held until the next frame), and the recorded samples are the frames that
+    ``frames.record`` marks, with the flight computer's signals; between frames the plant
+    alone is integrated.
     """
     cols, vals, nnz, c, P, stages, fsal = tableau_of(method)
     n_rows = c.shape[0]  # the stages of the dense output included; row n_rows of cols is b
@@ -403,8 +481,14 @@ def integrate(plant, loop, scenario, actuators, bank, grid, method, buffers, out
         tm = t + 0.5 * h
         noise_k = grid.noise[k] if has_noise else ws.zero_noise
         last = k == steps - 1
-        first = recorded
-        stop, at_start, inside = _step_samples(t_out, first, t, h, last)
+        if frames is not None:
+            recorded = _frame(frames.at[k], t, s, n, plant, loop, scenario, actuators, frames,
+                              ws, buffers, out, recorded)
+            first = recorded
+            stop, at_start, inside = first, False, False  # frames record, not the steps
+        else:
+            first = recorded
+            stop, at_start, inside = _step_samples(t_out, first, t, h, last)
         dense = inside and degree > 0
         # stages: the step's own, the first-same-as-last one where the next step reuses it,
         # the dense output's where a sample needs it
@@ -454,7 +538,7 @@ def integrate(plant, loop, scenario, actuators, bank, grid, method, buffers, out
                 target = ds
                 mode = SIGNALS
             closed_loop_rhs(t_eval, tm_eval, tmp, noise_k, exo, plant, loop, scenario,
-                            actuators, bank, ws, target,
+                            actuators, bank, frames, ws, target,
                             buffers.signals if keep else buffers.scratch, mode)
             if keep:
                 _record(sample, t_out[sample], s if mode == BOTH else tmp, n,
@@ -470,4 +554,29 @@ def integrate(plant, loop, scenario, actuators, bank, grid, method, buffers, out
             for j in range(s.shape[0]):
                 K[0, j] = K[stages, j]
         reuse = reuse_next
+    if frames is not None and status == STATUS_COMPLETED:
+        recorded = _frame(frames.at[steps], t_end, s, n, plant, loop, scenario, actuators,
+                          frames, ws, buffers, out, recorded)
     return status, recorded, t_end
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _frame(j, t, s, n, plant, loop, scenario, actuators, frames, ws, buffers, out, recorded
+           ):  # pragma: no cover
+    """The flight computer's frame ``j`` at grid time ``t`` (nothing when ``j < 0``), and its
+    sample when ``frames.record[j]``; returns the new count of recorded samples."""
+    if j < 0:
+        return recorded
+    ex = scenario.exogenous
+    exo = ex.sample[j] if ex.sample.shape[0] > 0 else ws.no_input
+    signals = buffers.signals
+    frame_update(j, t, s, exo, loop, scenario, frames, ws, signals)
+    if not frames.record[j]:
+        return recorded
+    # the applied input and the held command at this time (no observers in the loop)
+    closed_loop_rhs(t, t + 1e-12, s, ws.zero_noise, exo, plant, loop, scenario, actuators,
+                    None, frames, ws, buffers.ds, signals, SIGNALS)
+    for r in range(frames.y.shape[0]):
+        signals.y[r] = frames.y[r]  # the flight computer's measurement
+    _record(recorded, t, s, n, signals, out)
+    return recorded + 1

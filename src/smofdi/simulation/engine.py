@@ -33,6 +33,7 @@ from ..faults import ActuatorLimits, Fault
 from ..models.aero import TermTable
 from ..models.hsv import INPUT_NAMES, PAPER_C, PAPER_D, STATE_NAMES, HSVModel
 from ..models.trim import TrimPoint
+from ..observers.discrete import discretise, layer_radius
 from ..observers.form import Observer, ObserverForm, step_limit
 from ..validation import as_matrix
 from .core import STATUS_DIVERGED, integrate, method_record
@@ -40,6 +41,7 @@ from .plants import HSVPlant, plant_scratch
 from .records import (
     ActuatorRecord,
     ExogenousRecord,
+    FrameRecord,
     GridRecord,
     LoopRecord,
     ObserverBank,
@@ -100,6 +102,7 @@ class PackedLoop:
     input_names: tuple[str, ...]
     max_step: float
     z0_maps: tuple[np.ndarray, ...]
+    discrete: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def n(self) -> int:
@@ -250,9 +253,11 @@ class ClosedLoopRunner(BatchRunner):
         if channels != pk.h:
             raise ValueError(f"scenario uncertainty has {channels} channels but D has {pk.h} "
                              f"columns; use Uncertainty.none({pk.h}) or one channel per column")
-        if scenario.noise_std is not None and len(scenario.noise_std) != pk.p:
-            raise ValueError(f"noise_std needs {pk.p} entries (one per output), got "
-                             f"{len(scenario.noise_std)}")
+        if scenario.sensors is not None:
+            scenario.sensors.check(pk.p, scenario.duration)
+            if scenario.sensors.discrete and scenario.output_dt is not None:
+                raise ValueError("a sampled-data run records its frames: choose them with "
+                                 "record_every (every k-th frame), not output_dt")
         for fault in scenario.faults:
             if fault.actuator > pk.m:
                 raise ValueError(f"fault on actuator {fault.actuator}, but the plant has "
@@ -272,19 +277,23 @@ class ClosedLoopRunner(BatchRunner):
         parts = [pk.loop.x_op + deviation]
         if pk.actuated:
             parts.append(np.zeros(pk.m))
-        if z0 is None:
+        if z0 is None:  # (z0=() leaves the observers out: they run by frames)
             y0 = pk.loop.C @ deviation
             parts.extend(z @ y0 for z in pk.z0_maps)
         else:
             parts.extend(np.asarray(z, float) for z in z0)
         return np.concatenate(parts)
 
-    def noise(self, scenario: Scenario, steps: int) -> np.ndarray:
-        """White measurement noise held per step, ``(steps, p)`` (zero rows without noise)."""
-        if scenario.noise_std is None:
+    def noise(self, scenario: Scenario, grid: np.ndarray) -> np.ndarray:
+        """The sensors' bias and noise at each step of ``grid`` of a continuous-observer run,
+        ``(steps, p)``: drawn per frame and held over it (the grid lands on every frame);
+        zero rows without sensors."""
+        sensors = scenario.sensors
+        if sensors is None:
             return np.zeros((0, self.packed.p))
-        rng = np.random.default_rng(scenario.seed)
-        return rng.standard_normal((steps, self.packed.p)) * np.asarray(scenario.noise_std)
+        errors = sensors.errors(scenario.seed, sensors.frames(scenario.duration), self.packed.p)
+        frame = np.floor(grid[:-1] * sensors.frame_rate + 1e-6).astype(np.int64)
+        return np.ascontiguousarray(errors[np.minimum(frame, errors.shape[0] - 1)])
 
     def grid(self, scenario: Scenario, step_rule: bool = True) -> np.ndarray:
         """Step times of ``scenario``: its ``dt``, shortened to the observers' step rule."""
@@ -300,27 +309,89 @@ class ClosedLoopRunner(BatchRunner):
         self.check(scenario)
         pk = self.packed
         method = tableau(scenario.method)
-        t_grid = self.grid(scenario, step_rule)
-        steps = t_grid.size - 1
+        sampled = scenario.sensors is not None and scenario.sensors.discrete
+        # the observers' step rule binds only observers integrated with the plant
+        t_grid = self.grid(scenario, step_rule and not sampled)
         if scenario.output_dt is not None and not method.dense:
             raise ValueError(f"method {scenario.method!r} has no dense output: record on the "
                              f"step grid (record_every) or use method='dop853'")
-        t_out = np.ascontiguousarray(scenario.output_times(t_grid))
-        s0 = self.initial_state(scenario, z0)
-        grid = GridRecord(t_grid, scenario.restarts(t_grid), t_out, self.noise(scenario, steps),
-                          s0)
+        if sampled:
+            frames, t_out, sample_times = self._frames(scenario, t_grid, z0)
+            s0 = self.initial_state(scenario, z0=())
+            noise, bank = np.zeros((0, pk.p)), None
+        else:
+            frames = None
+            t_out = sample_times = np.ascontiguousarray(scenario.output_times(t_grid))
+            s0 = self.initial_state(scenario, z0)
+            noise, bank = self.noise(scenario, t_grid), pk.bank
+        grid = GridRecord(t_grid, scenario.restarts(t_grid), t_out, noise, s0)
         record = ScenarioRecord(
             fault_record_of(scenario.faults), reference_record(scenario.maneuver, pk.state_names),
             uncertainty_record(scenario.uncertainty),
-            self._exogenous(exogenous, t_grid, t_out, method) if exogenous else
+            self._exogenous(exogenous, t_grid, sample_times, method) if exogenous else
             no_exogenous(2 * pk.m + pk.h))
         no = len(pk.forms)
         bufs = _buffers(pk, no, s0.size, method)
         out = outputs(t_out.size, pk.n, pk.m, pk.p, no)
         status, recorded, t_end = _integrate(
-            (pk.plant, pk.loop, record, pk.actuators, pk.bank, grid,
+            (pk.plant, pk.loop, record, pk.actuators, bank, frames, grid,
              method_record(scenario.method), bufs, out))
         return self.result(scenario, out, recorded, status == STATUS_DIVERGED, t_end)
+
+    def discrete_observers(self, period: float):
+        """The observers discretised at the frame ``period`` (:mod:`smofdi.observers.discrete`)
+        as ``(bank, Ky1, forms)``, packed once per period. A sliding mode observer whose
+        boundary layer is unstable at that frame is refused (its injection would chatter)."""
+        pk = self.packed
+        key = round(float(period), 15)
+        if key not in pk.discrete:
+            forms = tuple(discretise(f, period) for f in pk.forms)
+            for d in forms:
+                radius = layer_radius(d)
+                if radius >= 1.0:
+                    raise ValueError(
+                        f"observer {d.name!r} cannot run at {1 / period:g} Hz: its boundary "
+                        f"layer (sigma = {d.form.sigma:.3g}, rho = {d.form.rho:.3g}) is unstable "
+                        f"at that frame (spectral radius {radius:.3g} >= 1), so the injection "
+                        f"chatters; design it for the frame rate (design_smo(..., "
+                        f"frame_rate={1 / period:g}) or build_scheme(..., sensors=...))")
+            stand_ins = [replace(d.form, F=d.Phi, Bu=d.Gu, Ky=d.Gy0, Gn=d.Gn) for d in forms]
+            bank = pack_observers(stand_ins, pk.n, pk.m, pk.p)
+            nz = bank.F.shape[1]
+            Ky1 = np.zeros((len(forms), nz, pk.p))
+            for o, d in enumerate(forms):
+                Ky1[o, :d.form.nz] = d.Gy1
+            pk.discrete[key] = (bank, Ky1, forms)
+        return pk.discrete[key]
+
+    def _frames(self, scenario: Scenario, t_grid: np.ndarray, z0=None):
+        """The flight computer's record of a sampled-data run, the recorded times and the
+        frame times (where exogenous inputs are sampled)."""
+        pk = self.packed
+        sensors = scenario.sensors
+        bank, Ky1, forms = self.discrete_observers(sensors.period)
+        count = sensors.frames(scenario.duration)
+        frame_times = sensors.frame_times(scenario.duration)
+        record = np.zeros(count, dtype=bool)
+        record[::int(scenario.record_every)] = True
+        record[-1] = True
+        errors = sensors.errors(scenario.seed, count, pk.p)
+        quantization = sensors.channel("quantization", pk.p)
+        deviation = (np.zeros(pk.n) if scenario.initial_state is None
+                     else np.asarray(scenario.initial_state, float))
+        y0 = pk.loop.C @ deviation + errors[0]  # the first measurement starts the observers
+        steps = quantization > 0
+        y0[steps] = quantization[steps] * np.floor(y0[steps] / quantization[steps] + 0.5)
+        if z0 is None:
+            z0 = [z @ y0 for z in pk.z0_maps]
+        z = np.concatenate([np.zeros(0)] + [np.asarray(v, float) for v in z0])
+        e = np.zeros
+        frames = FrameRecord(
+            np.ascontiguousarray(scenario.frame_steps(t_grid)), record,
+            np.ascontiguousarray(errors), kernel_array(quantization),
+            e((sensors.delay + 1, pk.p)), bank, Ky1, kernel_array(z), e(max(z.size, 1)),
+            e(pk.p), e(pk.p), e((len(forms), pk.p)), e(pk.m), e(pk.m))
+        return frames, np.ascontiguousarray(frame_times[record]), frame_times
 
     def _exogenous(self, exogenous: Exogenous, t_grid, t_out, method: Tableau
                    ) -> ExogenousRecord:
@@ -390,13 +461,14 @@ def _integrate(args: tuple):
 
     numba types every argument of a call in Python when it is a ``NamedTuple`` (about 0.2 us
     a field, ~15 us for the loop's ~80): a tenth of a short run. The argument types depend
-    only on the plant kind, on whether there are observers and on the method (every array
+    only on the plant kind, on whether there are observers, whether the loop is sampled and
+    on the method (every array
     is built here, float64 or int64, C-contiguous, with a fixed number of dimensions), so the
     first call of each such kind goes through the dispatcher, and later ones straight to the
     compiled entry point of the specialisation it chose.
     """
-    plant, bank, method = args[0], args[4], args[6]
-    key = (type(plant), bank is None, type(method))
+    plant, bank, frames, method = args[0], args[4], args[5], args[7]
+    key = (type(plant), bank is None, frames is None, type(method))
     entry = _ENTRY_POINTS.get(key)
     if entry is not None:
         return entry(*args)

@@ -19,7 +19,7 @@ from ..faults import fault_arrays
 
 __all__ = [
     "LoopRecord", "ActuatorRecord", "FaultRecord", "ReferenceRecord", "UncertaintyRecord",
-    "ExogenousRecord", "ScenarioRecord", "GridRecord", "ObserverBank", "SparseRows",
+    "ExogenousRecord", "ScenarioRecord", "GridRecord", "FrameRecord", "ObserverBank", "SparseRows",
     "sparse_rows", "Workspace", "Signals",
     "Outputs", "Buffers", "kernel_array", "pack_observers", "fault_record", "signals",
     "outputs", "buffers", "no_exogenous",
@@ -119,6 +119,35 @@ class GridRecord(NamedTuple):
     t_out: np.ndarray
     noise: np.ndarray
     s0: np.ndarray
+
+
+class FrameRecord(NamedTuple):
+    """The flight computer of a sampled-data run (:func:`smofdi.simulation.core.frame_update`).
+
+    at (steps + 1,): the frame number at each grid point (-1: none)   record (frames,):
+    whether a frame is a recorded sample   errors (frames, p): bias + noise of each frame
+    quantization (p,): step of each output (0: none)   ring (delay + 1, p): the last
+    measurements (transport delay)   bank: the discrete-time observers (``F = Phi``,
+    ``Bu = Gu``, ``Ky = Gy0``, ``Gn`` the injection's, see
+    :func:`smofdi.observers.discrete.discretise`), ``Ky1`` the first-order-hold part on the
+    new measurement   z, znew (nz total): the observers' states (z starts at z(0))
+    y, y_prev, nu (observers, p), u_prev, hold (m,): this and the last frame's signals
+    """
+
+    at: np.ndarray
+    record: np.ndarray
+    errors: np.ndarray
+    quantization: np.ndarray
+    ring: np.ndarray
+    bank: ObserverBank
+    Ky1: np.ndarray
+    z: np.ndarray
+    znew: np.ndarray
+    y: np.ndarray
+    y_prev: np.ndarray
+    nu: np.ndarray
+    u_prev: np.ndarray
+    hold: np.ndarray
 
 
 class SparseRows(NamedTuple):

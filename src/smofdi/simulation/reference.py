@@ -52,7 +52,7 @@ class ReferenceLoop:
         self.runner, self.scenario = runner, scenario
         self.packed = pk = runner.packed
         self.grid = runner.grid(scenario)
-        self.noise = runner.noise(scenario, self.grid.size - 1)
+        self.noise = runner.noise(scenario, self.grid)
         self.n_act = pk.m if pk.actuated else 0
 
     def reference_state(self, t: float) -> np.ndarray:
@@ -109,7 +109,7 @@ class ReferenceLoop:
         """The state at ``times`` by ``solve_ivp`` restarted at every breakpoint; returns
         ``(t, S, diverged, t_end)``."""
         grid, scenario = self.grid, self.scenario
-        cuts = grid if scenario.noise_std is not None else scenario.breakpoints()
+        cuts = grid if scenario.sensors is not None else scenario.breakpoints()
         s = self.runner.initial_state(scenario)
         pieces_t, pieces_s = [], []
         for a, b in zip(cuts[:-1], cuts[1:], strict=True):
@@ -156,6 +156,10 @@ def reference_run(runner, scenario: Scenario, method: str = "Radau", rtol: float
     """Integrate ``scenario`` on ``runner``'s closed loop with ``solve_ivp``; signals are
     reported at ``times`` (default: the engine's recorded grid)."""
     runner.check(scenario)
+    if scenario.sensors is not None and scenario.sensors.discrete:
+        raise ValueError("the reference integrates the continuous-time loop; run the "
+                         "sampled-data loop (Sensors(observer='discrete')) in the engine, or "
+                         "give Sensors(observer='continuous')")
     reference = ReferenceLoop(runner, scenario)
     times = scenario.output_times(reference.grid) if times is None else np.asarray(times, float)
     t, S, diverged, t_end = reference.integrate(times, method, rtol, atol)

@@ -1,4 +1,4 @@
-"""What one run simulates: duration, step, faults, initial state, uncertainty, noise,
+"""What one run simulates: duration, step, faults, initial state, uncertainty, sensors,
 manoeuvre. Frozen and validated on construction."""
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import numba
 import numpy as np
 
 from ..faults import Fault
+from .sensors import Sensors
 
 __all__ = ["Scenario", "Uncertainty", "ManeuverComponent", "Maneuver", "MANEUVERS",
            "maneuver"]
@@ -167,8 +168,10 @@ class Scenario:
     initial_state : (n,) or None  deviation of the plant from its operating point at t = 0
         (``None``: none; the simulator checks the length against its plant)
     uncertainty : Uncertainty  (through the simulator's D matrix)
-    noise_std : (p,) or None  standard deviation of white measurement noise, held per step
-    seed : int  seed of the noise generator
+    sensors : Sensors or None  sampled, noisy measurements and the flight computer's frame
+        (:class:`smofdi.simulation.sensors.Sensors`); ``None``: the paper's ideal continuous
+        measurement ``y = C x``
+    seed : int  seed of the sensor noise (drawn per frame)
     maneuver : Maneuver
     record_every : int  keep every k-th step (the last point is always kept)
     label : str
@@ -185,7 +188,7 @@ class Scenario:
     faults: tuple[Fault, ...] = ()
     initial_state: tuple[float, ...] | None = None
     uncertainty: Uncertainty = field(default_factory=Uncertainty)
-    noise_std: tuple[float, ...] | None = None
+    sensors: Sensors | None = None
     seed: int = 0
     maneuver: Maneuver = field(default_factory=lambda: MANEUVERS["none"])
     record_every: int = 1
@@ -212,11 +215,12 @@ class Scenario:
                 raise ValueError(f"initial_state must be finite numbers, got "
                                  f"{self.initial_state}")
             object.__setattr__(self, "initial_state", x0)
-        if self.noise_std is not None:
-            std = tuple(float(v) for v in self.noise_std)
-            if not all(math.isfinite(v) and v >= 0 for v in std):
-                raise ValueError("noise_std must be finite and non-negative")
-            object.__setattr__(self, "noise_std", std)
+        if self.sensors is not None:
+            if not isinstance(self.sensors, Sensors):
+                raise ValueError(f"sensors must be a Sensors object, got {self.sensors!r}")
+            if self.sensors.delay * self.sensors.period >= self.duration:
+                raise ValueError(f"sensor delay of {self.sensors.delay} frames is not "
+                                 f"shorter than the run ({self.duration:g} s)")
         object.__setattr__(self, "maneuver", maneuver(self.maneuver))
         if int(self.record_every) < 1:
             raise ValueError("record_every must be a positive integer")
@@ -254,13 +258,35 @@ class Scenario:
             times = np.append(times, grid[-1])
         return times
 
+    @functools.cached_property
+    def _grid_points(self) -> np.ndarray:
+        """The breakpoints and, with sensors, every frame time."""
+        if self.sensors is None:
+            return self._breakpoints
+        frames = self.sensors.frame_times(self.duration)
+        points = self._breakpoints
+        near = np.abs(points[np.clip(np.searchsorted(points, frames), 0, points.size - 1)]
+                      - frames) <= 1e-9 * self.sensors.period
+        near |= np.abs(points[np.clip(np.searchsorted(points, frames) - 1, 0, points.size - 1)]
+                       - frames) <= 1e-9 * self.sensors.period
+        return np.union1d(points, frames[~near])  # a frame on a breakpoint is that point
+
     def time_grid(self, max_step: float = math.inf) -> np.ndarray:
-        """Step times: uniform between breakpoints, no step longer than ``dt`` (or
-        ``max_step``, the observers' step rule, when shorter)."""
-        return _uniform_pieces(self._breakpoints, min(self.dt, max_step))
+        """Step times: uniform between breakpoints (and frame times, with sensors), no step
+        longer than ``dt`` (or ``max_step``, the observers' step rule, when shorter)."""
+        return _uniform_pieces(self._grid_points, min(self.dt, max_step))
 
     def restarts(self, grid: np.ndarray) -> np.ndarray:
-        """For each step of ``grid``, whether it starts on a breakpoint."""
+        """For each step of ``grid``, whether it starts on a breakpoint or a frame."""
         flags = np.zeros(grid.size - 1, dtype=bool)
-        flags[np.searchsorted(grid, self._breakpoints[:-1])] = True
+        flags[np.searchsorted(grid, self._grid_points[:-1])] = True
         return flags
+
+    def frame_steps(self, grid: np.ndarray) -> np.ndarray:
+        """For each point of ``grid``, the number of the frame at that time (-1: none)."""
+        at = np.full(grid.size, -1, dtype=np.int64)
+        if self.sensors is not None:
+            frames = self.sensors.frame_times(self.duration)
+            index = np.searchsorted(grid, frames - 1e-9 * self.sensors.period)
+            at[index] = np.arange(frames.size)
+        return at
