@@ -268,7 +268,7 @@ def _paper(args: argparse.Namespace) -> int:
 def _add_campaign_source(parser: argparse.ArgumentParser) -> None:
     """FILE | --example NAME, --out, --runs, --workers: shared by campaign and compare."""
     parser.add_argument("file", nargs="?", help="campaign TOML file")
-    parser.add_argument("--example", help="a shipped campaign instead of FILE: paper, benchmark")
+    parser.add_argument("--example", help="a shipped campaign instead of FILE: paper, realistic, benchmark")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--runs", type=_integer(1), help="cap the number of runs")
     parser.add_argument("--workers", type=_integer(1),

@@ -40,7 +40,7 @@ class DetectorSettings:
     """Decision settings (times in s).
 
     evaluation, window : residual evaluation (``rms`` over 0.05 s; with noisy sensors
-        ``whitened`` over 0.2 s, see :func:`for_sensors`)
+        ``whitened`` over 0.4 s, see :func:`for_sensors`)
     arming_time : alarms are ignored before it (observer start-up transient)
     persistence : the threshold must be exceeded this long
     latch : keep the first alarm only
@@ -106,11 +106,16 @@ class Diagnosis:
 def for_sensors(sensors) -> DetectorSettings:
     """The decision settings for ``sensors`` (a :class:`smofdi.simulation.Sensors` or
     ``None``): the paper's (``rms`` over 0.05 s) without noise; with noise the ``whitened``
-    window mean over 0.2 s, which averages white noise down by ``sqrt(0.2 s x frame rate)``
-    (4.5x at 100 Hz) and keeps a fault's step, with persistence of two frames."""
+    window mean over 0.4 s with a persistence of two frames.
+
+    Inside the boundary layer the injection is ``nu = E2 g - a e2 + ... - de2/dt`` in
+    effect, and ``e2`` carries the measurement noise ``v``: the window mean of ``nu`` holds
+    ``E2 g`` plus ``(v(t - W) - v(t)) / W``, so its noise falls as ``1 / W`` (not as
+    ``1 / sqrt(W)``), while a fault's step is fully seen after ``W``. 0.4 s halves the noise
+    of a 0.2 s window and keeps a stuck surface's alarm within half a second."""
     if sensors is None or sensors.noise_std is None or not any(sensors.noise_std):
         return DetectorSettings()
-    return DetectorSettings(evaluation="whitened", window=0.2,
+    return DetectorSettings(evaluation="whitened", window=0.4,
                             persistence=2.0 * sensors.period)
 
 
