@@ -59,7 +59,7 @@ def test_paper_writes_every_figure_report_and_audit(paper_output):
     import matplotlib.image
 
     out, done = paper_output
-    assert "6/6" in done.stderr  # the progress bar reached its end
+    assert "8/8" in done.stderr  # the progress bar reached its end
     for folder in (out, out / "paper-linear"):
         for name in FIGURES:
             image = matplotlib.image.imread(folder / f"{name}.png")  # a readable PNG
@@ -69,8 +69,15 @@ def test_paper_writes_every_figure_report_and_audit(paper_output):
     for heading in ("## 1. Model", "## 2. Trim", "## 3. LQR", "## 4. Sliding mode observers",
                     "## 5. Detection results", "## 7. Audit"):
         assert heading in text
+    noisy = sorted(p.stem for p in (out / "own-sensors").glob("*.png"))
+    assert noisy == ["fig02_state_estimation", "fig04_stuck_input1", "fig05_stuck_input2",
+                     "fig06_stuck_input3", "fig07_stuck_input4", "fig12_ploe80_input2"]
+    for name in noisy:
+        image = matplotlib.image.imread(out / "own-sensors" / f"{name}.png")
+        assert np.std(image[..., :3]) > 0.05, name
+    assert "## 5b. Under sensor noise, sampled at 100 Hz" in text
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 2 * len(FIGURES)
+    assert html.count("data:image/png;base64,") == 2 * len(FIGURES) + len(noisy)
     # the audit written is the one computed from the printed matrices, entry by entry
     audit = json.loads((out / "audit.json").read_text())
     computed = audit_published(load_linear_system("paper-linear"))
@@ -85,7 +92,7 @@ def test_paper_writes_every_figure_report_and_audit(paper_output):
 def test_paper_results_hold_for_every_case(paper_output):
     out, _ = paper_output
     results = json.loads((out / "results.json").read_text())
-    assert set(results) == {"own", "paper-linear"}
+    assert set(results) == {"own", "own-sensors", "paper-linear"}
     own = results["own"]
     assert own["no_fault"]["detected"] is False and own["no_fault"]["status"] == "completed"
     for i in (1, 2, 3, 4):
@@ -105,5 +112,15 @@ def test_paper_results_hold_for_every_case(paper_output):
     for loss in (20, 40, 60, 80):  # with the sines manoeuvre every loss is detected
         case = own[f"ploe_{loss}_sines"]
         assert case["detected"] and case["isolated_actuator"] == 2, loss
+    # the same cases under sensor noise at 100 Hz, discrete-time observers
+    noisy = results["own-sensors"]
+    assert noisy["no_fault"]["detected"] is False
+    for i in (1, 2, 3, 4):
+        case = noisy[f"stuck_{i}"]
+        assert case["detected"] and 0.0 <= case["delay"] <= 0.5, (i, case["delay"])
+        assert case["isolated_actuator"] == i or i in case["isolation"]["candidates"]
+    for loss, within in ((80, 1.0), (40, 2.0)):
+        case = noisy[f"ploe_{loss}_sines"]
+        assert case["detected"] and case["delay"] <= within and case["isolated_actuator"] == 2
     # the printed linear model: stuck input 3 makes it diverge (the paper's finding)
     assert results["paper-linear"]["stuck_3"]["status"] == "diverged"

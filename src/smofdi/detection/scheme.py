@@ -262,26 +262,31 @@ def _choose_detector_input(A, B, C, D) -> str:
 
 def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
                  settings: DetectorSettings | None = None, detector_input: str | None = None,
-                 solver: str | None = None, decay_rate: float | None = 0.5,
-                 sensors=None) -> FDIScheme:
+                 solver: str | None = None, decay_rate: float | None = 2.0,
+                 pole_radius: float = 20.0, sensors=None) -> FDIScheme:
     """The scheme for a linear design model (``A, B, C, D`` attributes).
 
     The detector takes the largest feasible unknown-input set that includes ``eta`` (the
     paper's all-actuator choice fails the conditions on the shipped models); the bank has one
     observer per actuator with ``actuators:i+uncertainty`` (or ``actuators:i``) where feasible.
-    ``decay_rate`` bounds the sliding motion's decay from below: 0.5 rad/s brings an initial
+    ``decay_rate`` bounds the sliding motion's decay from below: 2 rad/s brings an initial
     error of 0.005 rad in the unmeasured beta and gamma_v below 1e-3 rad within 5 s (the
-    paper's Fig. 2 claim; 0.05 rad/s left gamma_v 2.4 deg off at 20 s). With ``sensors``
-    that run the observers by frames (:class:`smofdi.simulation.Sensors`), every SMO is
-    designed for that frame rate (its boundary layer, see
-    :mod:`smofdi.observers.discrete`) and the settings default to :func:`for_sensors`.
+    paper's Fig. 2 claim; 0.05 rad/s left gamma_v 2.4 deg off at 20 s). gamma_v reaches the
+    outputs only through beta, and the gain that moves its pole first swings its error: at
+    0.5 rad/s to 0.9 rad, still 0.09 rad at 5 s. With both poles in ``|s| <= 3`` instead, the
+    stuck faults on inputs 3 and 4 are seen later. ``pole_radius`` keeps the other sliding
+    pole in the disk (20 rad/s). With
+    ``sensors`` that run the observers by frames (:class:`smofdi.simulation.Sensors`), every
+    SMO is designed for that frame rate (its boundary layer, see
+    :mod:`smofdi.observers.discrete`, and :data:`FRAME_BOUNDS`) and the settings default to
+    :func:`for_sensors`.
     """
     A, B, C, D = linear.A, linear.B, linear.C, linear.D
     rate = sensors.frame_rate if sensors is not None and sensors.discrete else None
     bounds = {**(DETECTOR_BOUNDS if rate is None else FRAME_BOUNDS), **(bounds or {})}
     spec = detector_input or _choose_detector_input(A, B, C, D)
     options = {"sigma": sigma, "bounds": bounds, "solver": solver, "decay_rate": decay_rate,
-               "frame_rate": rate}
+               "pole_radius": pole_radius, "frame_rate": rate}
     detector = design_smo(A, B, C, D, unknown_input=spec, name="smo", **options)
     bank = {}
     for i in range(1, B.shape[1] + 1):

@@ -53,13 +53,16 @@ def _stuck_comparison(study: ModelStudy, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def write_figures(study: ModelStudy, folder: Path) -> dict[str, str]:
-    """Write every figure of ``study`` into ``folder``; returns ``{figure name: file name}``."""
+def write_figures(study: ModelStudy, folder: Path, cases=None) -> dict[str, str]:
+    """Write the figures of ``study`` into ``folder`` (of the case keys ``cases`` only, when
+    given); returns ``{figure name: file name}``."""
     folder.mkdir(parents=True, exist_ok=True)
     written = {}
     suffix = f" ({study.name} model)"
     for case in CASES:
         if case.figure is None or case.key not in study.results:
+            continue
+        if cases is not None and case.key not in cases:
             continue
         result, diagnosis = study.results[case.key], study.diagnoses[case.key]
         alarm = (f", alarm at {diagnosis.detection_time:.3f} s" if diagnosis.detected
@@ -67,6 +70,8 @@ def write_figures(study: ModelStudy, folder: Path) -> dict[str, str]:
         name = f"{case.figure}.png"
         figure_run(result, diagnosis, folder / name, title=case.title + alarm + suffix)
         written[case.figure] = name
+    if cases is not None:
+        return dict(sorted(written.items()))
     if "no_fault" in study.results:
         name = "fig03_inputs.png"
         _inputs_figure(study.results["no_fault"], folder / name,

@@ -19,6 +19,10 @@ from .section4 import CASES, PAPER_INITIAL_STATE, ModelStudy, run_study
 __all__ = ["reproduce", "qualitative_claims"]
 
 
+#: the cases drawn again under noise (state estimation, the stuck faults, the largest PLOE)
+NOISY_FIGURES = ("no_fault", "stuck_1", "stuck_2", "stuck_3", "stuck_4", "ploe_80")
+
+
 def _fmt(value, digits: int = 4) -> str:
     if value is None:
         return "-"
@@ -254,6 +258,57 @@ from eta; each threshold calibrated on the same fault-free runs; the baselines d
 """
 
 
+def _noise_table(clean: ModelStudy, noisy: ModelStudy) -> str:
+    lines = ["| case | manoeuvre | delay noise-free [s] | delay noisy [s] | isolated (noisy) | "
+             "kind (noisy) | lambda_hat (noisy) | offset_hat [rad] (noisy) | false alarm "
+             "(noisy) |", "|---|---|---|---|---|---|---|---|---|"]
+    for case in CASES:
+        if case.key not in noisy.results:
+            continue
+        d0, d = clean.diagnoses.get(case.key), noisy.diagnoses[case.key]
+        m0 = d0.metrics(case.faults) if d0 is not None else None
+        m = d.metrics(case.faults)
+        iso, est = d.isolation, d.estimate
+
+        def delay(metrics, diagnosis, faults=case.faults):
+            if metrics is None:
+                return "-"
+            if not faults:
+                return "false alarm" if metrics.false_alarm else "no alarm"
+            return _fmt(metrics.delay, 3) if metrics.detected else "missed"
+
+        lines.append(
+            f"| {case.title} | {case.maneuver} | {delay(m0, d0)} | {delay(m, d)} | "
+            f"{_fmt(iso.actuator if iso else None)} | {est.kind if est else '-'} | "
+            f"{_fmt(est.lam if est else None, 3)} | {_fmt(est.offset if est else None, 3)} | "
+            f"{_fmt(m.false_alarm)} |")
+    return "\n".join(lines)
+
+
+def _noise_section(clean: ModelStudy, noisy: ModelStudy) -> str:
+    sensors = noisy.sensors
+    scheme = noisy.schemes["none"]
+    settings = scheme.settings
+    return f"""## 5b. Under sensor noise, sampled at {sensors.frame_rate:g} Hz (own model)
+
+The same model and cases with the outputs measured as a flight computer does: white noise
+per sample of {", ".join(f"{v:g}" for v in sensors.noise_std)} (rad/s on the three rates,
+rad on alpha), sampled at {sensors.frame_rate:g} Hz; the controller and every observer update
+once per frame (command held over the frame, observers discretised exactly), and the SMOs'
+boundary layer is designed for the frame (sigma = {scheme.detector.sigma:.3g}, rho =
+{scheme.detector.rho:.3g}). The residual is the {settings.evaluation} mean of the injection
+over {settings.window:g} s, each channel scaled by its fault-free spread; thresholds are
+calibrated on fault-free runs with the same noise (other seeds than these flights').
+
+{_noise_table(clean, noisy)}
+
+SMO against the baselines under the same noise (Kalman filter designed for this noise, all
+detectors with the same residual evaluation, each calibrated on the same fault-free runs):
+
+{_comparison(noisy)}
+"""
+
+
 def _paper_linear_section(paper: ModelStudy) -> str:
     return f"""## 6. The printed linear model (`paper-linear`)
 
@@ -294,13 +349,19 @@ the method, with the unknown-input choice the conditions allow and the bounded-r
 
 def _figure_sections(figures: dict) -> str:
     own = "\n\n".join(f"![{name}]({file})" for name, file in figures["own"].items())
+    noisy = "\n\n".join(f"![{name}](own-sensors/{file})"
+                         for name, file in figures.get("own-sensors", {}).items())
     paper = "\n\n".join(f"![{name}](paper-linear/{file})"
                          for name, file in figures["paper-linear"].items())
-    return f"""## 9. Figures (own model)
+    return f"""## 9. Figures (own model, noise-free, continuous-time observers)
 
 {own}
 
-## 10. Figures (paper-linear)
+## 10. Figures (own model under sensor noise at 100 Hz, discrete-time observers)
+
+{noisy}
+
+## 11. Figures (paper-linear)
 
 {paper}
 """
@@ -309,6 +370,7 @@ def _figure_sections(figures: dict) -> str:
 def _markdown(studies, audit, claims, figures, duration) -> str:
     """The report: one function per section, in the order of the paper's Section 4."""
     own, paper = studies["own"], studies["paper-linear"]
+    noisy = studies.get("own-sensors")
     head = f"""# Reproduction of Hu et al., Electronics 2022, 11(19), 3059
 
 Sliding mode observer fault detection for a hypersonic vehicle, run by `smofdi paper`
@@ -316,7 +378,9 @@ Sliding mode observer fault detection for a hypersonic vehicle, run by `smofdi p
 """
     sections = [head, _model_section(own.loop), _linear_section(own.loop),
                 f"## 4. Sliding mode observers\n\n{_design_section(own)}\n",
-                _results_section(own), _paper_linear_section(paper),
+                _results_section(own),
+                _noise_section(own, noisy) if noisy is not None else "",
+                _paper_linear_section(paper),
                 _verdict_sections(audit + claims), _figure_sections(figures)]
     return "\n".join(sections)
 
@@ -348,6 +412,8 @@ def reproduce(out: str | Path = "smofdi-paper", *, duration: float = 20.0,
     studies = run_study(duration=duration, calibration_runs=calibration_runs, seed=seed,
                         quiet=quiet)
     figures = {"own": write_figures(studies["own"], folder),
+               "own-sensors": write_figures(studies["own-sensors"], folder / "own-sensors",
+                                            cases=NOISY_FIGURES),
                "paper-linear": write_figures(studies["paper-linear"], folder / "paper-linear")}
     audit = audit_published(load_linear_system("paper-linear"))
     claims = qualitative_claims(studies)

@@ -6,7 +6,12 @@
   published gain does not stabilise it) and SMOs for the unknown-input choices the
   conditions allow.
 
-Both run the paper's fault cases: no fault, stuck 0.006 rad on each input over 5-10 s, and
+* ``own-sensors``: the project's model measured as a flight computer does
+  (:data:`PAPER_SENSORS`: white noise of 2e-4 rad/s on the rates and 1e-3 rad on alpha,
+  sampled at 100 Hz) with every observer run as a discrete-time update at that frame rate,
+  designed and calibrated for it.
+
+All run the paper's fault cases: no fault, stuck 0.006 rad on each input over 5-10 s, and
 PLOE of 20/40/60/80 % on input 2 over 5-10 s, plus the same PLOE cases under excitation.
 """
 
@@ -24,13 +29,18 @@ from ..detection.calibration import calibrate, calibration_scenarios
 from ..detection.scheme import DetectorSettings, FDIScheme, build_detectors, build_scheme
 from ..faults import PLOE, Stuck
 from ..models.linear_system import load_linear_system
-from ..simulation import LinearLoop, Scenario
+from ..simulation import LinearLoop, Scenario, Sensors
 
-__all__ = ["CASES", "Case", "ModelStudy", "run_study", "PAPER_INITIAL_STATE"]
+__all__ = ["CASES", "Case", "ModelStudy", "run_study", "PAPER_INITIAL_STATE", "PAPER_SENSORS"]
 
 #: Initial deviation of the paper runs: the measured states (rates, alpha) perturbed, the
 #: unmeasured ones (beta, gamma_v) at trim, where the observers start.
 PAPER_INITIAL_STATE = (0.01, -0.01, 0.01, 0.005, 0.0, 0.0)
+#: The sensors of the noisy study: white noise per sample of 2e-4 rad/s on each rate and
+#: 1e-3 rad on alpha, sampled at 100 Hz, observers run by frames.
+PAPER_SENSORS = Sensors(noise_std=(2e-4, 2e-4, 2e-4, 1e-3), frame_rate=100.0)
+#: seed of the noise of the studied flights (the calibration's come from its own draws)
+CASE_NOISE_SEED = 3059
 
 
 @dataclass(frozen=True)
@@ -81,6 +91,7 @@ class ModelStudy:
     linear: object = None
     lqr: object = None
     notes: list = field(default_factory=list)
+    sensors: Sensors | None = None
 
     def table(self) -> dict:
         """Machine-readable detection results per case."""
@@ -113,7 +124,7 @@ def _run_cases(study: ModelStudy, duration: float, dt: float, tick) -> None:
         runner = study.runners[case.maneuver]
         scenario = Scenario(duration=duration, dt=dt, faults=case.faults,
                             initial_state=PAPER_INITIAL_STATE, maneuver=case.maneuver,
-                            label=case.key)
+                            label=case.key, sensors=study.sensors, seed=CASE_NOISE_SEED)
         result = runner.run(scenario)
         study.results[case.key] = result
         study.diagnoses[case.key] = study.schemes[case.maneuver].diagnose(result)
@@ -132,7 +143,8 @@ def _calibrate(study: ModelStudy, scheme: FDIScheme, make_runner, runs: int, dur
         with_baselines = maneuver == "none" and bool(baselines)
         runner = make_runner(scheme, extra if with_baselines else [])
         scenarios = calibration_scenarios(runs, np.random.default_rng(seed + k),
-                                          duration=duration, dt=dt, maneuver=maneuver)
+                                          duration=duration, dt=dt, maneuver=maneuver,
+                                          sensors=study.sensors)
         detectors = {"smo": scheme, **(baselines if with_baselines else {})}
         calibrated = calibrate(detectors, runner, scenarios)
         study.schemes[maneuver] = calibrated.pop("smo")
@@ -143,8 +155,8 @@ def _calibrate(study: ModelStudy, scheme: FDIScheme, make_runner, runs: int, dur
 
 def run_study(duration: float = 20.0, calibration_runs: int = 40, seed: int = 2022,
               dt: float = 0.01, quiet: bool = False) -> dict[str, ModelStudy]:
-    """Run both models' studies; returns ``{"own": ..., "paper-linear": ...}``."""
-    bar = tqdm(total=6, unit="step", desc="paper", disable=quiet, dynamic_ncols=True)
+    """Run the studies; returns ``{"own": ..., "own-sensors": ..., "paper-linear": ...}``."""
+    bar = tqdm(total=8, unit="step", desc="paper", disable=quiet, dynamic_ncols=True)
 
     def tick(message):
         bar.set_postfix_str(message, refresh=False)
@@ -164,6 +176,17 @@ def run_study(duration: float = 20.0, calibration_runs: int = 40, seed: int = 20
     tick(f"own model: SMO detector and bank designed, thresholds calibrated on "
          f"{calibration_runs} fault-free runs per manoeuvre")
     _run_cases(own, duration, dt, tick)
+    # --- the same model with noisy sensors sampled at 100 Hz, discrete-time observers
+    noisy = ModelStudy("own-sensors", "nonlinear HSV as own, sensors with white noise "
+                       "(2e-4 rad/s on the rates, 1e-3 rad on alpha) sampled at 100 Hz, "
+                       "discrete-time observers", sensors=PAPER_SENSORS)
+    noisy.loop, noisy.linear, noisy.lqr = loop, loop.linear, loop.lqr
+    detectors = build_detectors(loop.linear, sensors=PAPER_SENSORS)
+    scheme = detectors.pop("smo")
+    _calibrate(noisy, scheme, lambda s, extra: loop.simulator(observers=s.observers() + extra),
+               calibration_runs, duration, dt, seed + 100, maneuvers, baselines=detectors)
+    tick("own model under noise: observers designed for 100 Hz, thresholds calibrated")
+    _run_cases(noisy, duration, dt, tick)
     # --- the printed linear model
     system = load_linear_system("paper-linear")
     paper = ModelStudy("paper-linear", "printed linear model of eq. (27), LQR recomputed")
@@ -196,4 +219,4 @@ def run_study(duration: float = 20.0, calibration_runs: int = 40, seed: int = 20
     bar.close()
     elapsed = time.perf_counter() - start
     own.notes.append(f"study wall time {elapsed:.1f} s")
-    return {"own": own, "paper-linear": paper}
+    return {"own": own, "own-sensors": noisy, "paper-linear": paper}
