@@ -1,10 +1,13 @@
-"""Benchmark: campaign throughput (runs/s) with 1 and 2 local workers and on a 2-worker local
-Dask cluster started here, and the projected time of the 10,000-run paper campaign.
+"""Benchmark: campaign throughput (runs/s) with 1 and 2 local workers, for the ``paper``
+campaign (the paper's setting: continuous-time observers, ideal sensors) and the
+``realistic`` one (sensors with noise sampled at 100 Hz, discrete-time observers), the
+``paper`` one also on a 2-worker local Dask cluster started here, and the projected time of
+a 10,000-run campaign of each (``paper_10000_projected_s``, ``realistic_10000_projected_s``).
 
     python benchmarks/campaign.py [--runs 120] [--rounds 5] [--full]
 
-``--full`` also runs the whole 10,000-run paper campaign on 2 local workers, end to end by
-the command line in a fresh process, instead of only projecting it.
+``--full`` also runs the whole 10,000-run ``realistic`` campaign on 2 local workers, end to
+end by the command line in a fresh process (``realistic_10000_measured_s``).
 Prints one JSON object.
 """
 
@@ -31,43 +34,47 @@ def timed_campaign(config, runs, **kwargs) -> float:
     return seconds
 
 
+def throughput(config, runs: int, rounds: int) -> dict:
+    """Runs/s on 1 and 2 local workers: both warmed up, then alternating rounds (the VM's two
+    cores are noisy); medians and each round's ratio."""
+    for workers in (1, 2):
+        timed_campaign(config, config.chunk_size, workers=workers)
+    measured = {1: [], 2: []}
+    for _ in range(rounds):
+        for workers in (1, 2):
+            measured[workers].append(runs / timed_campaign(config, runs, workers=workers))
+    out = {f"throughput_{w}_local": statistics.median(v) for w, v in measured.items()}
+    out["scaling_1_to_2"] = out["throughput_2_local"] / out["throughput_1_local"]
+    out["throughput_2_local_rounds"] = measured[2]
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=120)
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--full", action="store_true")
     args = parser.parse_args()
-    config = replace(load_campaign("paper"), runs=10_000)
-    start = time.perf_counter()
-    prepare(config)  # observers designed, threshold calibrated: paid once per campaign
-    prepare_s = time.perf_counter() - start
-    context(config)
-    results = {"campaign": "paper (stuck + PLOE on every actuator, dispersions)",
-               "prepare_s": prepare_s, "runs_measured": args.runs}
-    # the VM's two cores are noisy: warm up both pools, alternate 1 and 2 workers, take medians
-    for workers in (1, 2):
-        timed_campaign(config, config.chunk_size, workers=workers)
-    rounds = {1: [], 2: []}
-    for _ in range(args.rounds):
-        for workers in (1, 2):
-            rounds[workers].append(args.runs / timed_campaign(config, args.runs,
-                                                              workers=workers))
-    for workers, values in rounds.items():
-        results[f"throughput_{workers}_local"] = statistics.median(values)
-    results["scaling_1_to_2"] = results["throughput_2_local"] / results["throughput_1_local"]
-    results["scaling_1_to_2_rounds"] = [b / a for a, b in zip(rounds[1], rounds[2],
-                                                              strict=True)]
+    results = {"runs_measured": args.runs}
+    for name in ("paper", "realistic"):
+        config = replace(load_campaign(name), runs=10_000)
+        start = time.perf_counter()
+        prepare(config)  # observers designed, threshold calibrated: paid once per campaign
+        prepare_s = time.perf_counter() - start
+        context(config)
+        measured = throughput(config, args.runs, args.rounds)
+        results[name] = {"prepare_s": prepare_s, **measured}
+        results[f"{name}_10000_projected_s"] = prepare_s + 10_000 / measured["throughput_2_local"]
     from distributed import Client, LocalCluster
 
+    config = replace(load_campaign("paper"), runs=10_000)
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                       dashboard_address=None) as cluster, Client(cluster) as client:
         client.run(lambda: None)
         warm = timed_campaign(config, 2 * config.chunk_size, scheduler=cluster.scheduler_address)
         seconds = timed_campaign(config, args.runs, scheduler=cluster.scheduler_address)
-        results["throughput_2_dask"] = args.runs / seconds
-        results["dask_warmup_s"] = warm
-    projected = prepare_s + 10_000 / results["throughput_2_local"]
-    results["paper_10000_projected_s"] = projected
+        results["paper"]["throughput_2_dask"] = args.runs / seconds
+        results["paper"]["dask_warmup_s"] = warm
     if args.full:  # the user's command, end to end in a fresh process (summary and report too)
         import subprocess
         import sys
@@ -75,17 +82,17 @@ def main() -> None:
         from smofdi.datafiles import shipped_path
 
         with tempfile.TemporaryDirectory() as out:
-            source = shipped_path("campaigns", "paper").read_text()
-            path = os.path.join(out, "paper_10000.toml")
+            source = shipped_path("campaigns", "realistic").read_text()
+            path = os.path.join(out, "realistic_10000.toml")
             with open(path, "w") as handle:
                 handle.write(source.replace("runs = 1000\n", "runs = 10000\n", 1))
             start = time.perf_counter()
             subprocess.run([sys.executable, "-m", "smofdi", "campaign", path, "--workers", "2",
                             "--out", os.path.join(out, "run")], check=True,
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            results["paper_10000_measured_s"] = time.perf_counter() - start
-    results["target_10000_under_300_s"] = bool(
-        results.get("paper_10000_measured_s", projected) < 300)
+            results["realistic_10000_measured_s"] = time.perf_counter() - start
+    for name in ("paper", "realistic"):
+        results[f"{name}_10000_under_30_s"] = bool(results[f"{name}_10000_projected_s"] < 30)
     results["cpu_count"] = os.cpu_count()
     print(json.dumps(results, indent=2))
 

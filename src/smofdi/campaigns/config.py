@@ -15,6 +15,7 @@ Validated on load, before any run starts; every error names the key::
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field
@@ -60,7 +61,7 @@ class CampaignConfig:
     sensor_options: tuple[tuple[str, object], ...] = ()
     source: str = field(default="", compare=False)
 
-    @property
+    @functools.cached_property
     def sensors(self) -> Sensors | None:
         """The campaign's sensors (``None``: the ideal continuous measurement)."""
         return Sensors(**dict(self.sensor_options)) if self.sensor_options else None

@@ -4,11 +4,14 @@ Parquet file per finished chunk, ``OUT/chunks/chunk-NNNNN.parquet``, each writte
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from pathlib import Path
 
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from ..detection.decision import Threshold
 from ..errors import ConfigError
@@ -31,12 +34,31 @@ def chunk_ids(config: CampaignConfig, runs: int) -> list[tuple[int, range]]:
             for k in range((runs + size - 1) // size)]
 
 
+#: every column of a result row, in the stored order: the draws, then the outcome
+COLUMNS = ("run", "kind", "actuator", "size", "onset", *(f"x0_{j}" for j in range(6)),
+           "eta_amplitude", "mass_scale", "noise_seed", "status", "message", "t_end",
+           "detected", "detection_time", "delay", "false_alarm", "missed",
+           "isolated_actuator", "isolation_confidence", "candidates", "correct_isolation",
+           "estimate_kind", "lambda_hat", "offset_hat", "estimate_error", "peak_before",
+           "peak_after")
+
+
+@functools.lru_cache(maxsize=1)
+def schema() -> pa.Schema:
+    """The Parquet schema of a chunk, with the pandas metadata that restores the nullable
+    dtypes (``Int64``, ``boolean``, ``string``) on reading."""
+    return pa.Schema.from_pandas(typed_rows([{"run": 0}]).iloc[:0], preserve_index=False)
+
+
+def _cell(value):
+    if value is None or isinstance(value, (str, bool, int, float)):
+        return value
+    return value.item() if hasattr(value, "item") else value
+
+
 def typed_rows(rows: list[dict]) -> pd.DataFrame:
     """One schema for every chunk (a failed run leaves most columns empty)."""
-    frame = pd.DataFrame(rows)
-    frame = frame.reindex(columns=list(_INTS[:1]) + [c for c in frame.columns if c != "run"]
-                          + [c for c in _FLOATS + _BOOLS + _INTS + _STRINGS
-                             if c not in frame.columns])
+    frame = pd.DataFrame(rows).reindex(columns=list(COLUMNS))
     for column in _FLOATS:
         frame[column] = pd.to_numeric(frame[column], errors="coerce").astype("float64")
     for column in _BOOLS:
@@ -92,9 +114,14 @@ class CampaignStore:
         return {int(p.stem.split("-")[1]) for p in self.chunks.glob("chunk-*.parquet")}
 
     def write(self, chunk: int, rows: list[dict]) -> None:
-        frame = typed_rows(rows)
+        """One chunk's rows, written straight by pyarrow against :func:`schema` (a failed
+        run leaves its outcome columns empty)."""
+        columns = {name: [_cell(row.get(name)) for row in rows] for name in COLUMNS}
+        for name in _FLOATS:  # a missing number is NaN, as pandas reads it
+            columns[name] = [float("nan") if v is None else float(v) for v in columns[name]]
+        table = pa.Table.from_pydict(columns, schema=schema())
         tmp = self.path(chunk).with_suffix(f".tmp{os.getpid()}")
-        frame.to_parquet(tmp, index=False)
+        pq.write_table(table, tmp)
         os.replace(tmp, self.path(chunk))
 
     def read(self) -> pd.DataFrame:

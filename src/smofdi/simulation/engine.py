@@ -311,12 +311,13 @@ class ClosedLoopRunner(BatchRunner):
         method = tableau(scenario.method)
         sampled = scenario.sensors is not None and scenario.sensors.discrete
         # the observers' step rule binds only observers integrated with the plant
-        t_grid = self.grid(scenario, step_rule and not sampled)
+        t_grid, restarts, frame_at = scenario.layout(
+            self.max_step if step_rule and not sampled else math.inf)
         if scenario.output_dt is not None and not method.dense:
             raise ValueError(f"method {scenario.method!r} has no dense output: record on the "
                              f"step grid (record_every) or use method='dop853'")
         if sampled:
-            frames, t_out, sample_times = self._frames(scenario, t_grid, z0)
+            frames, t_out, sample_times = self._frames(scenario, frame_at, z0)
             s0 = self.initial_state(scenario, z0=())
             noise, bank = np.zeros((0, pk.p)), None
         else:
@@ -324,7 +325,7 @@ class ClosedLoopRunner(BatchRunner):
             t_out = sample_times = np.ascontiguousarray(scenario.output_times(t_grid))
             s0 = self.initial_state(scenario, z0)
             noise, bank = self.noise(scenario, t_grid), pk.bank
-        grid = GridRecord(t_grid, scenario.restarts(t_grid), t_out, noise, s0)
+        grid = GridRecord(t_grid, restarts, t_out, noise, s0)
         record = ScenarioRecord(
             fault_record_of(scenario.faults), reference_record(scenario.maneuver, pk.state_names),
             uncertainty_record(scenario.uncertainty),
@@ -364,7 +365,7 @@ class ClosedLoopRunner(BatchRunner):
             pk.discrete[key] = (bank, Ky1, forms)
         return pk.discrete[key]
 
-    def _frames(self, scenario: Scenario, t_grid: np.ndarray, z0=None):
+    def _frames(self, scenario: Scenario, frame_at: np.ndarray, z0=None):
         """The flight computer's record of a sampled-data run, the recorded times and the
         frame times (where exogenous inputs are sampled)."""
         pk = self.packed
@@ -387,7 +388,7 @@ class ClosedLoopRunner(BatchRunner):
         z = np.concatenate([np.zeros(0)] + [np.asarray(v, float) for v in z0])
         e = np.zeros
         frames = FrameRecord(
-            np.ascontiguousarray(scenario.frame_steps(t_grid)), record,
+            frame_at, record,
             np.ascontiguousarray(errors), kernel_array(quantization),
             e((sensors.delay + 1, pk.p)), bank, Ky1, kernel_array(z), e(max(z.size, 1)),
             e(pk.p), e(pk.p), e((len(forms), pk.p)), e(pk.m), e(pk.m))

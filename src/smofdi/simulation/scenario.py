@@ -11,7 +11,7 @@ import numba
 import numpy as np
 
 from ..faults import Fault
-from .sensors import Sensors
+from .sensors import Sensors, frame_times
 
 __all__ = ["Scenario", "Uncertainty", "ManeuverComponent", "Maneuver", "MANEUVERS",
            "maneuver"]
@@ -258,23 +258,29 @@ class Scenario:
             times = np.append(times, grid[-1])
         return times
 
-    @functools.cached_property
+    @property
     def _grid_points(self) -> np.ndarray:
         """The breakpoints and, with sensors, every frame time."""
         if self.sensors is None:
             return self._breakpoints
-        frames = self.sensors.frame_times(self.duration)
-        points = self._breakpoints
-        near = np.abs(points[np.clip(np.searchsorted(points, frames), 0, points.size - 1)]
-                      - frames) <= 1e-9 * self.sensors.period
-        near |= np.abs(points[np.clip(np.searchsorted(points, frames) - 1, 0, points.size - 1)]
-                       - frames) <= 1e-9 * self.sensors.period
-        return np.union1d(points, frames[~near])  # a frame on a breakpoint is that point
+        return _grid_points(self._breakpoint_key, self.duration, self.sensors.frame_rate)
+
+    def layout(self, max_step: float = math.inf
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(grid, restarts, frames)``: :meth:`time_grid`, :meth:`restarts` and
+        :meth:`frame_steps` at once, computed once per distinct timing (campaign runs share
+        a few); the arrays are shared, not to be written."""
+        rate = None if self.sensors is None else self.sensors.frame_rate
+        return _layout(self._breakpoint_key, min(self.dt, max_step), self.duration, rate)
+
+    @functools.cached_property
+    def _breakpoint_key(self) -> tuple:
+        return tuple(self._breakpoints.tolist())
 
     def time_grid(self, max_step: float = math.inf) -> np.ndarray:
         """Step times: uniform between breakpoints (and frame times, with sensors), no step
         longer than ``dt`` (or ``max_step``, the observers' step rule, when shorter)."""
-        return _uniform_pieces(self._grid_points, min(self.dt, max_step))
+        return self.layout(max_step)[0].copy()
 
     def restarts(self, grid: np.ndarray) -> np.ndarray:
         """For each step of ``grid``, whether it starts on a breakpoint or a frame."""
@@ -284,9 +290,33 @@ class Scenario:
 
     def frame_steps(self, grid: np.ndarray) -> np.ndarray:
         """For each point of ``grid``, the number of the frame at that time (-1: none)."""
-        at = np.full(grid.size, -1, dtype=np.int64)
-        if self.sensors is not None:
-            frames = self.sensors.frame_times(self.duration)
-            index = np.searchsorted(grid, frames - 1e-9 * self.sensors.period)
-            at[index] = np.arange(frames.size)
-        return at
+        rate = None if self.sensors is None else self.sensors.frame_rate
+        return _frame_steps(grid, self.duration, rate)
+
+
+@functools.lru_cache(maxsize=256)
+def _grid_points(breakpoints: tuple, duration: float, rate: float) -> np.ndarray:
+    frames, period = frame_times(duration, rate), 1.0 / rate
+    points = np.array(breakpoints)
+    after = np.clip(np.searchsorted(points, frames), 0, points.size - 1)
+    near = np.abs(points[after] - frames) <= 1e-9 * period
+    near |= np.abs(points[np.maximum(after - 1, 0)] - frames) <= 1e-9 * period
+    return np.union1d(points, frames[~near])  # a frame on a breakpoint is that point
+
+
+def _frame_steps(grid: np.ndarray, duration: float, rate: float | None) -> np.ndarray:
+    at = np.full(grid.size, -1, dtype=np.int64)
+    if rate is not None:
+        frames = frame_times(duration, rate)
+        at[np.searchsorted(grid, frames - 1e-9 / rate)] = np.arange(frames.size)
+    return at
+
+
+@functools.lru_cache(maxsize=256)
+def _layout(breakpoints: tuple, dt: float, duration: float, rate: float | None):
+    points = (np.array(breakpoints) if rate is None
+              else _grid_points(breakpoints, duration, rate))
+    grid = _uniform_pieces(points, dt)
+    restarts = np.zeros(grid.size - 1, dtype=bool)
+    restarts[np.searchsorted(grid, points[:-1])] = True
+    return grid, restarts, _frame_steps(grid, duration, rate)

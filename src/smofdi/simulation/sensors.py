@@ -25,12 +25,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Sensors", "OBSERVER_KINDS", "FRAME_RATES"]
+__all__ = ["Sensors", "OBSERVER_KINDS", "FRAME_RATES", "frame_times"]
 
 #: how the observers run with sensors
 OBSERVER_KINDS = ("discrete", "continuous")
 #: the frame rates a flight computer runs at [Hz]
 FRAME_RATES = (20.0, 1000.0)
+
+
+def frame_times(duration: float, rate: float) -> np.ndarray:
+    """The frame times ``0, T, 2T, ...`` in ``[0, duration]`` at ``rate`` Hz."""
+    count = math.floor(duration * rate * (1 + 1e-12)) + 1
+    return np.arange(count) * (1.0 / rate)
 
 
 def _channels(value, name: str, positive: bool = False) -> tuple[float, ...] | None:
@@ -114,7 +120,7 @@ class Sensors:
         return math.floor(duration * self.frame_rate * (1 + 1e-12)) + 1
 
     def frame_times(self, duration: float) -> np.ndarray:
-        return np.arange(self.frames(duration)) * self.period
+        return frame_times(duration, self.frame_rate)
 
     def check(self, p: int, duration: float) -> None:
         """Raise ``ValueError`` when these sensors do not fit ``p`` outputs or a run of
