@@ -37,6 +37,11 @@ def test_readable_tables_without_json():
     (("simulate", "--fault", "ploe:2:1.4:5:10"), "[0, 1]"),
     (("simulate", "--fault", "stuck:1:0.006:30:40", "--duration", "5"), "after the end"),
     (("simulate", "--output-dt", "0.01"), "output_dt needs method='dop853'"),
+    (("simulate", "--noise=-1e-4,0,0,0"), "noise_std must be >= 0"),
+    (("simulate", "--frame-rate", "0"), "expected a positive number"),
+    (("simulate", "--frame-rate", "5"), "frame_rate must lie in 20-1000 Hz"),
+    (("simulate", "--delay", "600", "--duration", "5"), "not shorter than the run"),
+    (("simulate", "--observer", "continuous", "--delay", "2"), "use observer='discrete'"),
 ])
 def test_bad_options_exit_non_zero_with_a_one_line_reason(args, reason):
     done = run(*args)
@@ -59,3 +64,26 @@ def test_simulate_json_reports_detection(tmp_path):
     assert payload["detected"] and 5.0 <= payload["detection_time"] <= 5.1
     assert payload["isolated_actuator"] == 1 and payload["false_alarm"] is False
     assert plot.stat().st_size > 10_000
+
+
+def test_simulate_with_noisy_sensors_at_a_frame_rate():
+    """Sensor options run the flight computer's loop; the JSON names the frame rate, the noise
+    and the observer kind, and --seed gives the same run twice."""
+    args = ("simulate", "--fault", "stuck:2:0.006:5:10", "--duration", "8",
+            "--noise", "2e-4,2e-4,2e-4,1e-3", "--frame-rate", "100",
+            "--calibration-runs", "8", "--json")
+    done = run(*args)
+    assert done.returncode == 0, done.stderr
+    payload = json.loads(done.stdout)
+    assert payload["frame_rate"] == 100.0 and payload["observer"] == "discrete"
+    assert payload["noise_std"] == [2e-4, 2e-4, 2e-4, 1e-3]
+    assert payload["detected"] and 5.0 <= payload["detection_time"] <= 5.5
+    assert payload["isolated_actuator"] == 2 and payload["false_alarm"] is False
+    again = json.loads(run(*args).stdout)
+    assert again["alarm"] == payload["alarm"] and again["threshold"] == payload["threshold"]
+    other = json.loads(run(*args, "--seed", "7").stdout)  # other calibration draws and noise
+    assert other["alarm"]["value"] != payload["alarm"]["value"]
+    assert other["threshold"]["level"] != payload["threshold"]["level"]
+    ideal = json.loads(run("simulate", "--duration", "3", "--calibration-runs", "3",
+                           "--json").stdout)
+    assert ideal["frame_rate"] is None and ideal["observer"] == "continuous"

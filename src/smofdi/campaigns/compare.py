@@ -25,6 +25,7 @@ from ..detection.scheme import build_detectors
 from ..models.hsv import HSVModel
 from .config import CampaignConfig
 from .draws import calibration_draws, draw_run, scenario_for, simulator_for
+from .execution import residual_peaks
 
 __all__ = ["compare", "comparison_table"]
 
@@ -65,11 +66,15 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
         for name, detector in detectors.items():
             diagnosis = detector.diagnose(result)
             m = diagnosis.metrics(scenario.faults)
+            before, after = (residual_peaks(config, spec, result, diagnosis,
+                                            detector.settings.arming_time)
+                             if result.t.size else (np.nan, np.nan))
             rows.append({**spec, "observer": name, "status": result.status.value,
                          "detected": diagnosis.detected, "delay": m.delay,
                          "false_alarm": m.false_alarm, "missed": m.missed,
                          "correct_isolation": m.correct_isolation,
-                         "estimate_error": m.estimate_error})
+                         "estimate_error": m.estimate_error, "peak_before": before,
+                         "peak_after": after})
         return rows
 
     with ThreadPoolExecutor(max_workers=pool_size) as pool, \
@@ -85,10 +90,24 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
     return frame
 
 
-def comparison_table(frame: pd.DataFrame) -> pd.DataFrame:
+def equal_false_alarm(group: pd.DataFrame, rate: float) -> tuple[float, float]:
+    """``(threshold scale, detection probability)`` of one detector with its threshold
+    rescaled so that a fraction ``rate`` of the fault-free evidence (whole fault-free runs
+    and the faulty runs before their onset) exceeds it: every detector compared at the same
+    false-alarm rate, whatever its own calibration gave."""
+    quiet = group.peak_before.dropna().to_numpy(float)
+    faulty = group[group.kind != "none"].peak_after.dropna().to_numpy(float)
+    if quiet.size == 0 or faulty.size == 0:
+        return np.nan, np.nan
+    scale = float(np.quantile(quiet, 1.0 - rate, method="higher"))
+    return scale, float(np.mean(faulty > scale))
+
+
+def comparison_table(frame: pd.DataFrame, equal_rate: float = 0.01) -> pd.DataFrame:
     """Per observer: detection probability, false-alarm rate, delay, isolation, estimation,
-    and the false-alarm rate in the upper half of the uncertainty amplitude and of the mass
-    dispersion (robustness)."""
+    the false-alarm rate in the upper half of the uncertainty amplitude and of the mass
+    dispersion (robustness), and the detection probability of every detector rescaled to
+    the same false-alarm rate ``equal_rate`` (:func:`equal_false_alarm`)."""
     rows = []
     high_eta = frame.eta_amplitude >= frame.eta_amplitude.median()
     off_mass = (frame.mass_scale - 1.0).abs() >= (frame.mass_scale - 1.0).abs().median()
@@ -110,6 +129,9 @@ def comparison_table(frame: pd.DataFrame) -> pd.DataFrame:
             "isolation_accuracy": rate(faulty.correct_isolation),
             "estimate_error_median": float(faulty.estimate_error.median())
             if faulty.estimate_error.notna().any() else np.nan,
+            "equal_false_alarm_rate": equal_rate,
+            "detection_probability_at_equal_false_alarm": equal_false_alarm(group,
+                                                                            equal_rate)[1],
         })
     return pd.DataFrame(rows)
 

@@ -14,7 +14,21 @@ from .config import CampaignConfig
 from .context import context
 from .draws import draw_run, scenario_for, simulator_for
 
-__all__ = ["run_one", "execute_chunk"]
+__all__ = ["run_one", "execute_chunk", "residual_peaks"]
+
+
+def residual_peaks(config: CampaignConfig, spec: dict, result, diagnosis, arming_time: float
+                   ) -> tuple[float, float]:
+    """The largest residual in units of the threshold after the arming time, before the
+    fault's onset (the whole run when fault-free) and over the fault: the evidence for
+    ROC curves and for comparing detectors at the same false-alarm rate."""
+    normalised = diagnosis.residual / diagnosis.threshold
+    armed = result.t >= arming_time
+    onset = spec["onset"] if spec["kind"] != "none" else np.inf
+    before = armed & (result.t < onset)
+    after = armed & (result.t >= onset) & (result.t <= onset + config.fault_duration)
+    return (float(np.max(normalised[before])) if np.any(before) else 0.0,
+            float(np.max(normalised[after])) if np.any(after) else 0.0)
 
 
 def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
@@ -27,11 +41,8 @@ def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
         result = simulator_for(spec, shared.simulator).run(scenario)
         diagnosis = scheme.diagnose(result)
         metrics = diagnosis.metrics(scenario.faults)
-        normalised = diagnosis.residual / diagnosis.threshold  # in units of the threshold
-        armed = result.t >= scheme.settings.arming_time
-        onset = spec["onset"] if spec["kind"] != "none" else np.inf
-        before = armed & (result.t < onset)
-        after = armed & (result.t >= onset) & (result.t <= onset + config.fault_duration)
+        peak_before, peak_after = residual_peaks(config, spec, result, diagnosis,
+                                                 scheme.settings.arming_time)
         iso, est = diagnosis.isolation, diagnosis.estimate
         row.update(
             status=result.status.value, message=result.message, t_end=result.t_end,
@@ -43,8 +54,7 @@ def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
             correct_isolation=metrics.correct_isolation,
             estimate_kind=est.kind if est else None, lambda_hat=est.lam if est else None,
             offset_hat=est.offset if est else None, estimate_error=metrics.estimate_error,
-            peak_before=float(np.max(normalised[before])) if np.any(before) else 0.0,
-            peak_after=float(np.max(normalised[after])) if np.any(after) else 0.0)
+            peak_before=peak_before, peak_after=peak_after)
     except Exception as exc:  # a failing run is recorded, the campaign goes on
         row.update(status="failed", message=f"{type(exc).__name__}: {exc}")
     return row

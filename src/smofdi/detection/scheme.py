@@ -103,6 +103,17 @@ class Diagnosis:
         }
 
 
+#: the sliding motion's decay bound with ideal sensors: the paper's Fig. 2 claim
+IDEAL_DECAY = 2.0
+#: and with noisy ones: the gain that moves the sliding pole also carries the alpha noise
+#: into the unmeasured states (gamma_v reaches the outputs only through beta)
+NOISY_DECAY = 0.05
+
+
+def _noisy(sensors) -> bool:
+    return sensors is not None and sensors.noise_std is not None and any(sensors.noise_std)
+
+
 def for_sensors(sensors) -> DetectorSettings:
     """The decision settings for ``sensors`` (a :class:`smofdi.simulation.Sensors` or
     ``None``): the paper's (``rms`` over 0.05 s) without noise; with noise the ``whitened``
@@ -113,7 +124,7 @@ def for_sensors(sensors) -> DetectorSettings:
     ``E2 g`` plus ``(v(t - W) - v(t)) / W``, so its noise falls as ``1 / W`` (not as
     ``1 / sqrt(W)``), while a fault's step is fully seen after ``W``. 0.4 s halves the noise
     of a 0.2 s window and keeps a stuck surface's alarm within half a second."""
-    if sensors is None or sensors.noise_std is None or not any(sensors.noise_std):
+    if not _noisy(sensors):
         return DetectorSettings()
     return DetectorSettings(evaluation="whitened", window=0.4,
                             persistence=2.0 * sensors.period)
@@ -262,16 +273,20 @@ def _choose_detector_input(A, B, C, D) -> str:
 
 def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
                  settings: DetectorSettings | None = None, detector_input: str | None = None,
-                 solver: str | None = None, decay_rate: float | None = 2.0,
+                 solver: str | None = None, decay_rate: float | None = None,
                  pole_radius: float = 20.0, sensors=None) -> FDIScheme:
     """The scheme for a linear design model (``A, B, C, D`` attributes).
 
     The detector takes the largest feasible unknown-input set that includes ``eta`` (the
     paper's all-actuator choice fails the conditions on the shipped models); the bank has one
     observer per actuator with ``actuators:i+uncertainty`` (or ``actuators:i``) where feasible.
-    ``decay_rate`` bounds the sliding motion's decay from below: 2 rad/s brings an initial
-    error of 0.005 rad in the unmeasured beta and gamma_v below 1e-3 rad within 5 s (the
-    paper's Fig. 2 claim; 0.05 rad/s left gamma_v 2.4 deg off at 20 s). gamma_v reaches the
+    ``decay_rate`` bounds the sliding motion's decay from below. Default with ideal sensors
+    :data:`IDEAL_DECAY` = 2 rad/s, which brings an initial error of 0.005 rad in the
+    unmeasured beta and gamma_v below 1e-3 rad within 5 s (the paper's Fig. 2 claim;
+    0.05 rad/s left gamma_v 2.4 deg off at 20 s); with noisy sensors :data:`NOISY_DECAY` =
+    0.05 rad/s, because the gain that moves the pole also carries the alpha noise into
+    gamma_v (2 rad/s: gamma_v estimate off by up to 146 deg under the noise of
+    ``realistic``; 0.05 rad/s: 3.2 deg, and the same detection figures). gamma_v reaches the
     outputs only through beta, and the gain that moves its pole first swings its error: at
     0.5 rad/s to 0.9 rad, still 0.09 rad at 5 s. With both poles in ``|s| <= 3`` instead, the
     stuck faults on inputs 3 and 4 are seen later. ``pole_radius`` keeps the other sliding
@@ -282,6 +297,8 @@ def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
     :func:`for_sensors`.
     """
     A, B, C, D = linear.A, linear.B, linear.C, linear.D
+    if decay_rate is None:
+        decay_rate = NOISY_DECAY if _noisy(sensors) else IDEAL_DECAY
     rate = sensors.frame_rate if sensors is not None and sensors.discrete else None
     bounds = {**(DETECTOR_BOUNDS if rate is None else FRAME_BOUNDS), **(bounds or {})}
     spec = detector_input or _choose_detector_input(A, B, C, D)
