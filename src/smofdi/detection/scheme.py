@@ -273,14 +273,15 @@ def _choose_detector_input(A, B, C, D) -> str:
 
 def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
                  settings: DetectorSettings | None = None, detector_input: str | None = None,
-                 solver: str | None = None, decay_rate: float | None = None,
+                 solver: str | None = None, decay_rate: float | str | None = "auto",
                  pole_radius: float = 20.0, sensors=None) -> FDIScheme:
     """The scheme for a linear design model (``A, B, C, D`` attributes).
 
     The detector takes the largest feasible unknown-input set that includes ``eta`` (the
     paper's all-actuator choice fails the conditions on the shipped models); the bank has one
     observer per actuator with ``actuators:i+uncertainty`` (or ``actuators:i``) where feasible.
-    ``decay_rate`` bounds the sliding motion's decay from below. Default with ideal sensors
+    ``decay_rate`` bounds the sliding motion's decay from below (``None``: the rule of
+    :func:`~smofdi.design.smo.design_smo`). ``"auto"``, the default: with ideal sensors
     :data:`IDEAL_DECAY` = 2 rad/s, which brings an initial error of 0.005 rad in the
     unmeasured beta and gamma_v below 1e-3 rad within 5 s (the paper's Fig. 2 claim;
     0.05 rad/s left gamma_v 2.4 deg off at 20 s); with noisy sensors :data:`NOISY_DECAY` =
@@ -297,7 +298,7 @@ def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
     :func:`for_sensors`.
     """
     A, B, C, D = linear.A, linear.B, linear.C, linear.D
-    if decay_rate is None:
+    if decay_rate == "auto":
         decay_rate = NOISY_DECAY if _noisy(sensors) else IDEAL_DECAY
     rate = sensors.frame_rate if sensors is not None and sensors.discrete else None
     bounds = {**(DETECTOR_BOUNDS if rate is None else FRAME_BOUNDS), **(bounds or {})}
