@@ -39,7 +39,7 @@ def isolate(t: np.ndarray, results: dict[int, object], designs: dict[int, object
     inside = (t >= start) & (t <= start + window)
     if not np.any(inside):
         return Isolation(None, 0.0, (), {})
-    scores = {i: float(np.mean(unmatched_residual(results[i], designs[i])[inside]))
+    scores = {i: float(np.mean(unmatched_residual(results[i], designs[i], inside)))
               for i in results}
     ranked = sorted(scores, key=scores.get)
     best = ranked[0]

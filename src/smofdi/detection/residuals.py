@@ -39,11 +39,13 @@ def injection_residual(observer, design) -> np.ndarray:
     return np.linalg.norm(injection_vector(observer, design), axis=1)
 
 
-def unmatched_residual(observer, design) -> np.ndarray:
-    """``||(I - E2 W) nu||``: the part of the injection outside the span of the design's
-    unknown inputs. Small when the fault enters through the design's own columns, which is
-    what isolation by a bank of observers reads."""
-    return np.linalg.norm(observer.nu - observer.fault_estimate @ design.E2.T, axis=1)
+def unmatched_residual(observer, design, rows=slice(None)) -> np.ndarray:
+    """``||(I - E2 W) nu||`` (at the samples ``rows``, default all): the part of the
+    injection outside the span of the design's unknown inputs. Small when the fault enters
+    through the design's own columns, which is what isolation by a bank of observers
+    reads."""
+    return np.linalg.norm(observer.nu[rows] - observer.fault_estimate[rows] @ design.E2.T,
+                          axis=1)
 
 
 def output_residual(observer) -> np.ndarray:

@@ -57,25 +57,24 @@ _ALPHA = 1  # VARIABLES.index("alpha")
 
 
 class TermTable(NamedTuple):
-    """The grouped polynomials the compiled evaluator reads: one group per (channel,
-    monomial without alpha), its polynomial in alpha, groups sorted by falling degree.
+    """The polynomials as the compiled evaluator reads them, grouped by the monomial without
+    alpha (its "rest"): for each rest ``r`` and channel ``c`` a polynomial in alpha.
 
-    poly : (MAX_POWER + 1, G)  coefficients of ``alpha**k`` (row k) of every group
-    degree_count : (MAX_POWER + 1,) int  groups with a non-zero ``alpha**k`` coefficient or a
-        higher one: row k of ``poly`` is zero past ``degree_count[k]``
-    channel : (G,) int  index into :data:`CHANNELS`
-    index : (G, 3) int  flat indices ``var * (MAX_POWER + 1) + power`` of the other factors
+    poly : (MAX_POWER + 1, R * 6)  coefficient of ``alpha**k`` (row k) for rest ``r`` and
+        channel ``c`` in column ``6 r + c``; the rests sorted by falling degree in alpha
+    degree_count : (MAX_POWER + 1,) int  rests with a non-zero ``alpha**k`` coefficient or a
+        higher one: row k of ``poly`` is zero past column ``6 degree_count[k]``
+    index : (R, 3) int  flat indices ``var * (MAX_POWER + 1) + power`` of each rest's factors
     """
 
     poly: np.ndarray
     degree_count: np.ndarray
-    channel: np.ndarray
     index: np.ndarray
 
 
 class TermScratch(NamedTuple):
-    """Workspaces of :func:`evaluate_terms`: the powers of every variable and one value per
-    group."""
+    """Workspaces of :func:`evaluate_terms`: the powers of every variable and the alpha
+    polynomials of every (rest, channel)."""
 
     powers: np.ndarray
     terms: np.ndarray
@@ -187,40 +186,29 @@ class PolynomialTable:
             if len(rest) > _SLOTS - 1:
                 raise ConfigError(f"monomial {monomial} has more than {_SLOTS - 1} factors "
                                   f"besides alpha")
-            row = groups.setdefault((channel[k], rest), np.zeros(MAX_POWER + 1))
-            row[dict(monomial).get(alpha, 0)] += coef[k]
-        # falling degree in alpha: row k of the evaluation touches the first groups only
-        def degree(key):
-            nonzero = np.flatnonzero(groups[key])
+            row = groups.setdefault(rest, np.zeros((MAX_POWER + 1, len(CHANNELS))))
+            row[dict(monomial).get(alpha, 0), channel[k]] += coef[k]
+
+        def degree(rest):  # highest power of alpha with a coefficient, any channel
+            nonzero = np.flatnonzero(np.any(groups[rest] != 0, axis=1))
             return int(nonzero[-1]) if nonzero.size else 0
 
-        # and, within a degree, channels taken in turn, so that consecutive groups add into
-        # different channels (no chain of dependent additions into one)
-        by_degree: dict[int, list] = {}
-        for g in sorted(groups):
-            by_degree.setdefault(degree(g), []).append(g)
-        ordered = []
-        for d in sorted(by_degree, reverse=True):
-            turn: dict[int, int] = {}
-            ranked = []
-            for g in by_degree[d]:
-                turn[g[0]] = turn.get(g[0], -1) + 1
-                ranked.append((turn[g[0]], g[0], g))
-            ordered += [g for _, _, g in sorted(ranked)]
-        poly = np.array([groups[g] for g in ordered]).reshape(-1, MAX_POWER + 1).T.copy()
-        degrees = np.array([degree(g) for g in ordered], dtype=np.int64)
+        # falling degree in alpha: row k of the evaluation touches the first rests only
+        ordered = sorted(groups, key=lambda rest: (-degree(rest), rest))
+        poly = np.ascontiguousarray(np.stack([groups[r] for r in ordered], axis=1).reshape(
+            MAX_POWER + 1, len(ordered) * len(CHANNELS))) if ordered else np.zeros(
+            (MAX_POWER + 1, 0))
+        degrees = np.array([degree(r) for r in ordered], dtype=np.int64)
         degree_count = np.array([np.sum(degrees >= k) for k in range(MAX_POWER + 1)],
                                 dtype=np.int64)
         degree_count[0] = len(ordered)
-        group_channel = np.array([g[0] for g in ordered], dtype=np.int64)
-        group_index = np.zeros((len(ordered), _SLOTS - 1), dtype=np.int64)  # 0 -> v[0]**0 = 1
-        for g, (_, rest) in enumerate(ordered):
+        index = np.zeros((len(ordered), _SLOTS - 1), dtype=np.int64)  # 0 -> v[0]**0 = 1
+        for r, rest in enumerate(ordered):
             for slot, (v, p) in enumerate(rest):
-                group_index[g, slot] = v * (MAX_POWER + 1) + p
-        for array in (coef, channel, var, power, poly, degree_count, group_channel, group_index):
+                index[r, slot] = v * (MAX_POWER + 1) + p
+        for array in (coef, channel, var, power, poly, degree_count, index):
             array.setflags(write=False)
-        return cls(coef, channel, var, power,
-                   TermTable(poly, degree_count, group_channel, group_index))
+        return cls(coef, channel, var, power, TermTable(poly, degree_count, index))
 
     def at_mach(self, mach: float) -> PolynomialTable:
         """The same polynomials with the Mach number fixed: its powers folded into the
@@ -256,12 +244,13 @@ class PolynomialTable:
 
 @numba.njit(cache=True, nogil=True, fastmath=True, inline="always")
 def evaluate_terms(v, table, scratch, out):  # pragma: no cover
-    """Sum the grouped polynomials of ``table`` (a :class:`TermTable`) into ``out`` (6,) at
-    the variables ``v``; ``scratch`` is a :class:`TermScratch` of the same dtype as ``v``.
+    """Sum the polynomials of ``table`` (a :class:`TermTable`) into ``out`` (6,) at the
+    variables ``v``; ``scratch`` is a :class:`TermScratch` of the same dtype as ``v``.
 
-    Each group's polynomial in alpha is summed row by row of ``poly`` over the groups that
-    have that power (contiguous, vectorised loops), then multiplied by the group's other
-    factors and added to its channel.
+    Every (rest, channel) polynomial in alpha is summed row by row of ``poly`` over the
+    rests that have that power (contiguous, vectorised loops), then each rest's value, the
+    product of its other factors, multiplies its six channels' sums (six independent
+    accumulators).
     """
     pw, terms = scratch.powers, scratch.terms
     for i in range(v.shape[0]):  # pw[i * (MAX_POWER + 1) + k] = v[i] ** k
@@ -270,17 +259,25 @@ def evaluate_terms(v, table, scratch, out):  # pragma: no cover
         for k in range(1, _WIDTH):  # a fixed count: unrolled (a variable one is slower)
             pw[base + k] = pw[base + k - 1] * v[i]
     poly, count = table.poly, table.degree_count
-    for g in range(poly.shape[1]):
-        terms[g] = poly[0, g]
+    for j in range(poly.shape[1]):
+        terms[j] = poly[0, j]
     for k in range(1, _WIDTH):
         ak = pw[_ALPHA * _WIDTH + k]
-        for g in range(count[k]):
-            terms[g] += poly[k, g] * ak
-    for c in range(out.shape[0]):
-        out[c] = 0.0
+        for j in range(count[k] * 6):
+            terms[j] += poly[k, j] * ak
     index = table.index
-    for g in range(poly.shape[1]):
-        out[table.channel[g]] += terms[g] * pw[index[g, 0]] * pw[index[g, 1]] * pw[index[g, 2]]
+    zero = 0.0 * pw[0]  # of v's dtype (complex under complex-step differentiation)
+    o0 = o1 = o2 = o3 = o4 = o5 = zero
+    for r in range(index.shape[0]):
+        x = pw[index[r, 0]] * pw[index[r, 1]] * pw[index[r, 2]]
+        b = 6 * r
+        o0 += terms[b] * x
+        o1 += terms[b + 1] * x
+        o2 += terms[b + 2] * x
+        o3 += terms[b + 3] * x
+        o4 += terms[b + 4] * x
+        o5 += terms[b + 5] * x
+    out[0], out[1], out[2], out[3], out[4], out[5] = o0, o1, o2, o3, o4, o5
 
 
 @dataclass(frozen=True)

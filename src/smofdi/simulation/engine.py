@@ -530,7 +530,7 @@ def hsv_plant(model: HSVModel) -> HSVPlant:
     t = model.flight_table.grouped
     return HSVPlant(kernel_array(model.params), TermTable(
         kernel_array(t.poly), kernel_array(t.degree_count, np.int64),
-        kernel_array(t.channel, np.int64), kernel_array(t.index, np.int64)))
+        kernel_array(t.index, np.int64)))
 
 
 @dataclass(frozen=True)
