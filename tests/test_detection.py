@@ -15,7 +15,7 @@ from smofdi.detection import (
     summarise,
 )
 from smofdi.detection.calibration import calibrated_scheme, random_initial_state
-from smofdi.detection.residuals import low_pass
+from smofdi.detection.residuals import low_pass, moving_mean, whitened
 from smofdi.faults import PLOE, Stuck
 from smofdi.simulation import Scenario
 
@@ -28,6 +28,28 @@ def test_moving_rms_of_a_sine_over_whole_periods_is_amplitude_over_root_two():
     r = moving_rms(t, 3.0 * np.sin(2 * np.pi * t), window=2.0)
     np.testing.assert_allclose(r[t >= 2.0], 3.0 / math.sqrt(2.0), rtol=2e-3)
     np.testing.assert_allclose(moving_rms(t, np.full(t.size, -2.0), 0.5)[1:], 2.0, rtol=1e-12)
+
+
+def test_moving_mean_is_the_time_weighted_mean_over_the_trailing_window():
+    """Against a sample-by-sample sum (each value held over the interval ending at it), on
+    an uneven grid, per column; and the whitened statistic is the scaled norm of it."""
+    rng = np.random.default_rng(4)
+    t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.001, 0.03, 400))])
+    values = rng.normal(size=(t.size, 3))
+    window = 0.2
+    mean = moving_mean(t, values, window)
+    for i in range(0, t.size, 37):
+        inside = (t > t[i] - window - 1e-15) & (t <= t[i])
+        first = np.flatnonzero(inside)[0]
+        if first == i:
+            np.testing.assert_allclose(mean[i], values[i])
+            continue
+        dt = np.diff(t[first:i + 1])
+        expected = (values[first + 1:i + 1] * dt[:, None]).sum(axis=0) / (t[i] - t[first])
+        np.testing.assert_allclose(mean[i], expected, rtol=1e-12)
+    scale = np.array([1.0, 2.0, 4.0])
+    np.testing.assert_allclose(whitened(t, values, window, scale),
+                               np.linalg.norm(mean / scale, axis=1), rtol=1e-14)
 
 
 def test_low_pass_step_response_is_one_minus_exponential():

@@ -5,6 +5,7 @@ All functions take time-first arrays: ``t`` (T,), signals (T,) or (T, k).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 __all__ = ["injection_residual", "injection_vector", "unmatched_residual", "output_residual",
@@ -53,17 +54,34 @@ def output_residual(observer) -> np.ndarray:
     return np.linalg.norm(observer.e_y, axis=1)
 
 
+@numba.njit(cache=True, nogil=True)
+def _window_means(t, values, window, out):  # pragma: no cover - compiled
+    """``out[i] = (area[i] - area[s]) / (t[i] - t[s])`` with ``area`` the running sum of
+    ``values[j] (t[j] - t[j-1])`` and ``s`` the first sample with ``t[s] >= t[i] - window``
+    (``values[i]`` itself where the span is empty); one pass, two pointers."""
+    count, k = values.shape
+    area = np.zeros((count, k))
+    for i in range(count):
+        dt = t[i] - t[i - 1] if i > 0 else 0.0
+        for c in range(k):
+            area[i, c] = (area[i - 1, c] if i > 0 else 0.0) + values[i, c] * dt
+    start = 0
+    for i in range(count):
+        while t[start] < t[i] - window:
+            start += 1
+        span = t[i] - t[start]
+        for c in range(k):
+            out[i, c] = (area[i, c] - area[start, c]) / span if span > 0 else values[i, c]
+
+
 def _window_sums(t, values, window):
-    """Time-weighted mean of ``values`` (T,) or (T, k) over ``[t - window, t]``."""
-    dt = np.diff(t, prepend=t[0])
-    weights = dt if values.ndim == 1 else dt[:, None]
-    area = np.cumsum(values * weights, axis=0)
-    start = np.searchsorted(t, t - window, side="left")
-    span = t - t[start]
-    total = area - area[start]
-    if values.ndim > 1:
-        span = span[:, None]
-    return np.where(span > 0, total / np.where(span > 0, span, 1.0), values)
+    """Time-weighted mean of ``values`` (T,) or (T, k) over ``[t - window, t]``, compiled
+    (it releases the GIL, so campaign threads diagnose in parallel)."""
+    t = np.ascontiguousarray(t, dtype=float)
+    table = np.ascontiguousarray(values, dtype=float).reshape(t.size, -1)
+    out = np.empty_like(table)
+    _window_means(t, table, float(window), out)
+    return out.reshape(np.shape(values))
 
 
 def moving_mean(t: np.ndarray, signal: np.ndarray, window: float) -> np.ndarray:
