@@ -65,6 +65,11 @@ def same_rows(a: pd.DataFrame, b: pd.DataFrame) -> None:
      "ploe_effectiveness"),
     (lambda t: t.replace("onset = [4.0]", "onset = [9.0]"), "onset"),
     (lambda t: t.replace("runs = 12", "runs = 0"), "runs"),
+    (lambda t: t + "\n[sensors]\nframe_rate = 5.0\n", "frame_rate"),
+    (lambda t: t + "\n[sensors]\nnoise_std = [1e-4, 1e-4]\n", "noise_std"),
+    (lambda t: t + "\n[sensors]\ndelay = 900\n", "delay"),
+    (lambda t: t.replace("[dispersion]", "[dispersion]\nnoise_std = [1e-4, 1e-4, 1e-4, 1e-4]"),
+     "noise_std"),
 ])
 def test_malformed_campaign_is_rejected_before_any_run(tmp_path, campaign_file, mutate, key):
     campaign_file.write_text(mutate(campaign_file.read_text()))
@@ -216,3 +221,28 @@ def test_failed_runs_are_recorded_not_fatal(reference):
     row = run_one(config, Threshold(1.0, 0.01), spec)
     assert row["status"] == "failed" and "initial_state" in row["message"]
     assert np.isnan(row["x0_0"])
+
+
+def test_sensor_campaign_calibrates_on_its_own_noise_and_reports_it(tmp_path, campaign_file):
+    """A [sensors] table: the runs are sampled-data runs with noise, the threshold is
+    calibrated on the campaign's own noisy fault-free draws (whitened, with channel scales),
+    and the summary states the sensors it ran with."""
+    from smofdi.campaigns import write_summary
+    from smofdi.campaigns.context import prepare
+
+    campaign_file.write_text(campaign_file.read_text() + """
+[sensors]
+noise_std = [2e-4, 2e-4, 2e-4, 1e-3]
+frame_rate = 100.0
+""")
+    config = load_campaign(campaign_file)
+    assert config.sensors.frame_rate == 100.0 and config.sensors.discrete
+    threshold = prepare(config)
+    assert threshold.scale is not None and len(threshold.scale) == 4
+    frame = run_campaign(config, tmp_path / "out", progress=False)
+    assert (frame.status == "completed").all() and not frame.false_alarm.any()
+    stuck = frame[frame.kind == "stuck"]
+    assert stuck.detected.all() and (stuck.delay <= 0.5).all()
+    summary = write_summary(frame, tmp_path / "out", config)
+    assert summary["conditions"]["sensors"]["noise_std"] == (2e-4, 2e-4, 2e-4, 1e-3)
+    assert "frame_rate" in (tmp_path / "out" / "report.html").read_text()

@@ -298,7 +298,7 @@ def _campaign(args: argparse.Namespace) -> int:
         print(f"interrupted: finished chunks are stored in {args.out}; rerun with --resume",
               file=sys.stderr)
         return 130
-    summary = write_summary(frame, args.out)
+    summary = write_summary(frame, args.out, config)
     head = {k: summary[k] for k in ("runs", "completed", "diverged", "failed",
                                     "false_alarm_rate", "detection_probability",
                                     "isolation_accuracy")}

@@ -148,10 +148,17 @@ def _figures(frame: pd.DataFrame, summary: dict) -> dict[str, bytes]:
     return out
 
 
-def write_summary(frame: pd.DataFrame, folder: str | Path) -> dict:
-    """Write ``summary.json``, the PNG figures and ``report.html`` into ``folder``."""
+def write_summary(frame: pd.DataFrame, folder: str | Path, config=None) -> dict:
+    """Write ``summary.json``, the PNG figures and ``report.html`` into ``folder``; with the
+    campaign's ``config`` both say under which conditions (manoeuvre, sensors) it ran."""
     folder = Path(folder)
     summary = summarise_campaign(frame)
+    if config is not None:
+        sensors = config.sensors
+        summary["conditions"] = {
+            "campaign": config.name, "maneuver": config.maneuver, "duration": config.duration,
+            "sensors": sensors.to_dict() if sensors is not None
+            else "ideal continuous measurement (the paper's)"}
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     figures = _figures(frame, summary)
     for name, data in figures.items():
@@ -166,7 +173,9 @@ def write_summary(frame: pd.DataFrame, folder: str | Path) -> dict:
             "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}"
             "img{max-width:100%}</style></head><body><h1>Campaign summary</h1>"
-            f"<pre>{json.dumps(head, indent=2, default=float)}</pre>"
+            + (f"<pre>{json.dumps(summary['conditions'], indent=2)}</pre>"
+               if "conditions" in summary else "")
+            + f"<pre>{json.dumps(head, indent=2, default=float)}</pre>"
             f"<h2>By fault kind, actuator and size</h2>{table}{images}</body></html>")
     (folder / "report.html").write_text(html)
     return summary
