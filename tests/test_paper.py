@@ -112,6 +112,11 @@ def test_paper_results_hold_for_every_case(paper_output):
     for loss in (20, 40, 60, 80):  # with the sines manoeuvre every loss is detected
         case = own[f"ploe_{loss}_sines"]
         assert case["detected"] and case["isolated_actuator"] == 2, loss
+    # Fig. 2: from 0.005 rad off in beta and gamma_v every estimate converges (error below
+    # 0.05 deg after 5 s)
+    audit = {e["claim"]: e for e in json.loads((out / "audit.json").read_text())}
+    converged = audit["[own] without faults the SMO observes every state"]
+    assert converged["holds"] and max(converged["computed"]) < 0.05
     # the same cases under sensor noise at 100 Hz, discrete-time observers
     noisy = results["own-sensors"]
     assert noisy["no_fault"]["detected"] is False

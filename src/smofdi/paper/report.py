@@ -14,7 +14,7 @@ import numpy as np
 from ..models.linear_system import load_linear_system
 from .audit import audit_published, entry
 from .figures import write_figures
-from .section4 import CASES, PAPER_INITIAL_STATE, ModelStudy, run_study
+from .section4 import CASES, ESTIMATION_INITIAL_STATE, PAPER_INITIAL_STATE, ModelStudy, run_study
 
 __all__ = ["reproduce", "qualitative_claims"]
 
@@ -242,7 +242,10 @@ def _results_section(own: ModelStudy) -> str:
     return f"""## 5. Detection results, own model
 
 Initial deviation {PAPER_INITIAL_STATE} (rates and alpha perturbed; beta and gamma_v, which
-the outputs do not measure, at trim where the observers start). Faults act over 5-10 s.
+the outputs do not measure, at trim where the observers start). Faults act over 5-10 s. The
+state-estimation case (Fig. 2) starts at {ESTIMATION_INITIAL_STATE} instead: beta and gamma_v
+0.005 rad from where the observers start, to show their estimates converge (the audit's
+"observes every state" line reads the largest error after 5 s).
 
 {_case_table(own)}
 

@@ -31,11 +31,15 @@ from ..faults import PLOE, Stuck
 from ..models.linear_system import load_linear_system
 from ..simulation import LinearLoop, Scenario, Sensors
 
-__all__ = ["CASES", "Case", "ModelStudy", "run_study", "PAPER_INITIAL_STATE", "PAPER_SENSORS"]
+__all__ = ["CASES", "Case", "ModelStudy", "run_study", "PAPER_INITIAL_STATE",
+           "ESTIMATION_INITIAL_STATE", "PAPER_SENSORS"]
 
 #: Initial deviation of the paper runs: the measured states (rates, alpha) perturbed, the
 #: unmeasured ones (beta, gamma_v) at trim, where the observers start.
 PAPER_INITIAL_STATE = (0.01, -0.01, 0.01, 0.005, 0.0, 0.0)
+#: The state-estimation case (Fig. 2) starts the unmeasured beta and gamma_v 0.005 rad away
+#: from where the observers start, so that it shows their estimates converging.
+ESTIMATION_INITIAL_STATE = (0.01, -0.01, 0.01, 0.005, 0.005, 0.005)
 #: The sensors of the noisy study: white noise per sample of 2e-4 rad/s on each rate and
 #: 1e-3 rad on alpha, sampled at 100 Hz, observers run by frames.
 PAPER_SENSORS = Sensors(noise_std=(2e-4, 2e-4, 2e-4, 1e-3), frame_rate=100.0)
@@ -50,10 +54,12 @@ class Case:
     title: str
     faults: tuple
     maneuver: str = "none"
+    initial_state: tuple = PAPER_INITIAL_STATE
 
 
 def _cases() -> list[Case]:
-    cases = [Case("no_fault", "fig02_state_estimation", "State estimation without faults", ())]
+    cases = [Case("no_fault", "fig02_state_estimation", "State estimation without faults", (),
+                  initial_state=ESTIMATION_INITIAL_STATE)]
     for i in (1, 2, 3, 4):
         cases.append(Case(f"stuck_{i}", f"fig0{3 + i}_stuck_input{i}",
                           f"Stuck fault 0.006 rad on input {i}, 5-10 s",
@@ -123,7 +129,7 @@ def _run_cases(study: ModelStudy, duration: float, dt: float, tick) -> None:
             continue
         runner = study.runners[case.maneuver]
         scenario = Scenario(duration=duration, dt=dt, faults=case.faults,
-                            initial_state=PAPER_INITIAL_STATE, maneuver=case.maneuver,
+                            initial_state=case.initial_state, maneuver=case.maneuver,
                             label=case.key, sensors=study.sensors, seed=CASE_NOISE_SEED)
         result = runner.run(scenario)
         study.results[case.key] = result
