@@ -212,3 +212,45 @@ def test_calibration_on_runs_shorter_than_the_arming_time_is_refused(calibrated)
     short = simulator.run(Scenario(duration=1.0, dt=0.01, initial_state=X0))
     with pytest.raises(ValueError, match=r"longer than the arming time \(2 s\)"):
         scheme.calibrate([short])
+
+
+def test_an_interval_holding_both_0_and_1_is_not_called_stuck():
+    """lambda_hat = 0.94 +- 0.46 (a healthy gain the window cannot pin down) must not be
+    classified stuck, although 0 lies within three standard errors."""
+    rng = np.random.default_rng(8)
+    n = 200
+    u_c = 0.002 * np.sin(np.linspace(0.0, 6.0, n))
+    g_hat = (0.94 - 1.0) * u_c + rng.normal(0.0, 8.5e-3, n)
+    estimate = estimate_fault(g_hat, u_c)
+    low, high = estimate.lam - 3 * estimate.lam_std, estimate.lam + 3 * estimate.lam_std
+    assert low < 0.0 < 1.0 < high and estimate.lam_std < 0.5  # the case the rule is about
+    assert estimate.kind != "stuck"
+    # a real stuck fault (lambda = 0, the interval far from 1) still is
+    stuck = estimate_fault(-u_c + 0.006 + rng.normal(0.0, 1e-5, n), u_c)
+    assert stuck.kind == "stuck" and abs(stuck.offset - 0.006) < 1e-4
+
+
+def test_a_failed_bank_design_is_recorded_not_fatal(loop, monkeypatch):
+    """An LMI failure of one isolation observer leaves the scheme usable: the actuator is
+    reported as without observer (with the reason), the others are designed."""
+    import smofdi.detection.scheme as scheme_module
+    from smofdi.errors import LMIError
+
+    real = scheme_module.design_smo
+
+    def failing(*args, unknown_input="actuators", **kwargs):
+        if unknown_input.startswith("actuators:3"):
+            raise LMIError("the solver did not converge")
+        return real(*args, unknown_input=unknown_input, **kwargs)
+
+    monkeypatch.setattr(scheme_module, "design_smo", failing)
+    with pytest.warns(UserWarning, match=r"no isolation observer for actuator\(s\) \[3\]"):
+        scheme = scheme_module.build_scheme(loop.linear)
+    assert sorted(scheme.bank) == [1, 2, 4] and "did not converge" in scheme.unavailable[3]
+    simulator = loop.simulator(observers=scheme.observers())
+    calibrated = scheme.calibrate(simulator.run_batch(
+        [Scenario(duration=4.0, dt=0.005, initial_state=X0)]))
+    diagnosis = calibrated.diagnose(simulator.run(Scenario(
+        duration=7.0, dt=0.005, faults=(Stuck(1, 5.0, 7.0, value=0.006),))))
+    assert diagnosis.isolation.actuator == 1
+    assert diagnosis.to_dict()["actuators_without_observer"] == [3]

@@ -37,7 +37,8 @@ def estimate_fault(g_hat: np.ndarray, u_c: np.ndarray) -> FaultEstimate:
     """Fit ``g_hat = a u_c + b`` (1-D arrays over the estimation window) and classify.
 
     Classification, with ``s`` the standard errors and ``A = rms(a u_c)`` the size of the
-    command-proportional part: ``stuck`` when ``lambda_hat`` is within ``max(0.15, 3 s)`` of 0;
+    command-proportional part: ``stuck`` when ``lambda_hat`` is within ``max(0.15, 3 s)`` of 0
+    and more than ``3 s`` from 1 (an interval holding both 0 and 1 tells nothing);
     ``ploe`` when ``lambda_hat`` lies in (0, 1), clear of 1 by ``3 s``, and ``|b| <= 0.25 A``;
     ``bias`` when ``lambda_hat`` is within ``max(0.1, 3 s)`` of 1 and ``b`` is significant;
     ``unknown`` otherwise (including a command too flat to separate ``a`` from ``b``).
@@ -65,8 +66,8 @@ def estimate_fault(g_hat: np.ndarray, u_c: np.ndarray) -> FaultEstimate:
     proportional = float(np.sqrt(np.mean((a * u_c) ** 2)))
     if not np.isfinite(lam_std) or lam_std > 0.5:
         kind = "unknown"
-    elif abs(lam) <= max(0.15, 3 * lam_std):
-        kind = "stuck"
+    elif abs(lam) <= max(0.15, 3 * lam_std) and abs(lam - 1.0) > 3 * lam_std:
+        kind = "stuck"  # lambda = 0 within the interval, and 1 (a healthy gain) outside it
     elif 0.0 < lam < 1.0 and abs(offset) <= 0.25 * proportional and 1.0 - lam > 3 * lam_std:
         kind = "ploe"
     elif abs(lam - 1.0) <= max(0.1, 3 * lam_std) and abs(offset) > 3 * offset_std:

@@ -10,12 +10,14 @@
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..design.baselines import kalman, luenberger, unknown_input_observer
 from ..design.smo import SMODesign, design_smo, feasible_alternatives
+from ..errors import LMIError
 from .decision import Alarm, Threshold, calibrate_threshold, command_activity, decide
 from .estimation import FaultEstimate, estimate_fault
 from .isolation import Isolation, isolate
@@ -66,6 +68,7 @@ class Diagnosis:
     alarms : list of Alarm (one when latching)
     isolation : Isolation or None
     estimate : FaultEstimate or None
+    without_observer : actuators the isolation bank has no observer for (never isolated)
     """
 
     t: np.ndarray
@@ -74,6 +77,7 @@ class Diagnosis:
     alarms: list[Alarm]
     isolation: Isolation | None
     estimate: FaultEstimate | None
+    without_observer: tuple[int, ...] = ()
 
     @property
     def detected(self) -> bool:
@@ -100,6 +104,7 @@ class Diagnosis:
             "estimate": self.estimate.to_dict() if self.estimate else {},
             "false_alarm": m.false_alarm,
             "alarm": vars(self.alarms[0]) if self.alarms else None,
+            "actuators_without_observer": list(self.without_observer),
         }
 
 
@@ -210,6 +215,7 @@ class FDIScheme(_Thresholded):
     bank: dict[int, SMODesign]
     settings: DetectorSettings = field(default_factory=DetectorSettings)
     threshold: Threshold | None = None
+    unavailable: dict[int, str] = field(default_factory=dict)  # actuator -> why no observer
 
     @property
     def residual_name(self) -> str:
@@ -236,7 +242,8 @@ class FDIScheme(_Thresholded):
                 inside = (t >= start) & (t <= start + s.estimation_window)
                 estimate = estimate_fault(results[i].fault_estimate[inside, 0],
                                           result.u_c[inside, i - 1])
-        return Diagnosis(t, residual, threshold, alarms, isolation, estimate)
+        return Diagnosis(t, residual, threshold, alarms, isolation, estimate,
+                         tuple(sorted(self.unavailable)))
 
 
 @dataclass(frozen=True)
@@ -306,16 +313,22 @@ def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
     options = {"sigma": sigma, "bounds": bounds, "solver": solver, "decay_rate": decay_rate,
                "pole_radius": pole_radius, "frame_rate": rate}
     detector = design_smo(A, B, C, D, unknown_input=spec, name="smo", **options)
-    bank = {}
+    bank, unavailable = {}, {}
     for i in range(1, B.shape[1] + 1):
+        reasons = []
         for candidate in (f"actuators:{i}+uncertainty", f"actuators:{i}"):
             try:
                 bank[i] = design_smo(A, B, C, D, unknown_input=candidate, name=f"smo_{i}",
                                      **options)
                 break
-            except ValueError:
-                continue
-    return FDIScheme(detector, bank, settings or for_sensors(sensors))
+            except (ValueError, LMIError) as exc:  # recorded: the actuator is not isolable
+                reasons.append(f"{candidate}: {' '.join(str(exc).split())}")
+        else:
+            unavailable[i] = "; ".join(reasons)
+    if unavailable:
+        warnings.warn(f"no isolation observer for actuator(s) {sorted(unavailable)}: "
+                      f"{unavailable}", stacklevel=2)
+    return FDIScheme(detector, bank, settings or for_sensors(sensors), unavailable=unavailable)
 
 
 def build_detectors(linear, sigma: float = 1e-3, baselines: dict | None = None,
