@@ -24,7 +24,7 @@ from ..closed_loop import closed_loop
 from ..detection.scheme import build_detectors
 from ..models.hsv import HSVModel
 from .config import CampaignConfig
-from .draws import calibration_draws, draw_run, scenario_for, simulator_for
+from .draws import calibration_flights, draw_run, scenario_for, simulator_for
 from .execution import residual_peaks
 
 __all__ = ["compare", "comparison_table"]
@@ -48,11 +48,8 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
     nominal = loop.simulator(observers=_all_observers(detectors))
     # every detector calibrated on the same fault-free flights, drawn like the campaign's
     # own (dispersions, sensors) with other noise seeds
+    flights = calibration_flights(config, nominal, workers)
     pool_size = workers or os.cpu_count() or 1
-    with ThreadPoolExecutor(max_workers=pool_size) as pool:
-        flights = list(pool.map(
-            lambda spec: simulator_for(spec, nominal).run(scenario_for(config, spec)),
-            calibration_draws(config)))
     detectors = {name: detector.calibrate(flights, false_alarm_rate=config.false_alarm_rate,
                                           margin=config.margin)
                  for name, detector in detectors.items()}

@@ -9,7 +9,6 @@ apart from every campaign run ``default_rng([seed, run])`` and with other noise 
 from __future__ import annotations
 
 import functools
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 from ..closed_loop import ClosedLoop, closed_loop
@@ -18,7 +17,7 @@ from ..detection.scheme import FDIScheme, build_scheme
 from ..models.hsv import HSVModel
 from ..simulation import Simulator
 from .config import CampaignConfig
-from .draws import calibration_draws, scenario_for, simulator_for
+from .draws import calibration_flights
 
 __all__ = ["CampaignContext", "context", "prepare"]
 
@@ -71,13 +70,7 @@ def prepare(config: CampaignConfig) -> Threshold:
     key = _digest(config)
     if key not in _THRESHOLDS:
         shared = context(config)
-        specs = calibration_draws(config)
-
-        def fly(spec):
-            return simulator_for(spec, shared.simulator).run(scenario_for(config, spec))
-
-        with ThreadPoolExecutor(max_workers=2) as pool:
-            results = list(pool.map(fly, specs))
+        results = calibration_flights(config, shared.simulator)
         _THRESHOLDS[key] = shared.scheme.calibrate(
             results, false_alarm_rate=config.false_alarm_rate, margin=config.margin).threshold
     return _THRESHOLDS[key]

@@ -6,6 +6,8 @@ Each run is a pure function of the campaign file and its run number: its draws c
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 
 import numpy as np
@@ -14,8 +16,8 @@ from ..faults import PLOE, Bias, Stuck
 from ..simulation import Scenario, Simulator, Uncertainty
 from .config import CampaignConfig
 
-__all__ = ["draw_run", "calibration_draws", "scenario_for", "simulator_for",
-           "CALIBRATION_RUNS"]
+__all__ = ["draw_run", "calibration_draws", "calibration_flights", "scenario_for",
+           "simulator_for", "CALIBRATION_RUNS"]
 
 #: calibration run ``i`` is drawn as run ``CALIBRATION_RUNS + i``: apart from every campaign
 #: run (numbered below 2**32), with its own noise seed
@@ -73,3 +75,15 @@ def simulator_for(spec: dict, nominal: Simulator) -> Simulator:
     model = nominal.model
     vehicle = replace(model.vehicle, mass=model.vehicle.mass * spec["mass_scale"])
     return nominal.with_model(model.with_vehicle(vehicle))
+
+
+def calibration_flights(config: CampaignConfig, nominal: Simulator,
+                        workers: int | None = None) -> list:
+    """The results of the campaign's fault-free calibration runs
+    (:func:`calibration_draws`), each flown on its own dispersed plant around ``nominal``
+    (which carries the observers), on ``workers`` threads (default: all cores)."""
+    def fly(spec):
+        return simulator_for(spec, nominal).run(scenario_for(config, spec))
+
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+        return list(pool.map(fly, calibration_draws(config)))

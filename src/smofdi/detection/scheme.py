@@ -156,11 +156,20 @@ class _Thresholded:
             residual = evaluate(result.t, self.raw_residual(result), s.evaluation, s.window)
         return residual, command_activity(result.t, result.u_c, s.activity_window)
 
+    def _armed(self, result) -> np.ndarray:
+        """The samples after the arming time; a run ending before it cannot calibrate."""
+        armed = result.t >= self.settings.arming_time
+        if not np.any(armed):
+            raise ValueError(f"a calibration run must last longer than the arming time "
+                             f"({self.settings.arming_time:g} s); it ends at "
+                             f"{result.t_end:g} s")
+        return armed
+
     def channel_spread(self, results) -> tuple[float, ...]:
         """Each channel's RMS of the window-mean residual over fault-free ``results`` after
         the arming time: the scale of the ``whitened`` evaluation."""
         s = self.settings
-        means = [moving_mean(r.t, self.residual_vector(r), s.window)[r.t >= s.arming_time]
+        means = [moving_mean(r.t, self.residual_vector(r), s.window)[self._armed(r)]
                  for r in results]
         spread = np.sqrt(np.mean(np.concatenate(means) ** 2, axis=0))
         floor = 1e-3 * max(float(np.max(spread)), 1e-300)  # a channel the design zeroes
@@ -178,12 +187,8 @@ class _Thresholded:
 
     def peak(self, result, reference: float = np.inf, scale=None) -> float:
         """Largest normalised residual after the arming time (for calibration)."""
+        armed = self._armed(result)
         residual, activity = self.evaluate(result, scale)
-        armed = result.t >= self.settings.arming_time
-        if not np.any(armed):
-            raise ValueError(f"a calibration run must last longer than the arming time "
-                             f"({self.settings.arming_time:g} s); it ends at "
-                             f"{result.t_end:g} s")
         return float(np.max(residual[armed] / (1.0 + activity[armed] / reference)))
 
     def calibrate(self, results, false_alarm_rate: float = 0.01, margin: float = 2.0,
@@ -200,7 +205,6 @@ class _Thresholded:
         ref = reference if adaptive else np.inf
         scale = None
         if self.settings.evaluation == "whitened":
-            self.peak(results[0], ref)  # refuses runs shorter than the arming time
             scale = self.channel_spread(results)
         peaks = [self.peak(r, ref, scale) for r in results]
         return replace(self, threshold=calibrate_threshold(peaks, false_alarm_rate, margin, ref,
@@ -342,7 +346,7 @@ def build_detectors(linear, sigma: float = 1e-3, baselines: dict | None = None,
     lin = linear
     scheme = build_scheme(lin, sigma=sigma, sensors=sensors)
     measurement = 1e-6
-    if sensors is not None and sensors.noise_std is not None and any(sensors.noise_std):
+    if _noisy(sensors):
         std = np.broadcast_to(np.asarray(sensors.noise_std, float), (lin.C.shape[0],))
         measurement = np.maximum(std, 1e-9) ** 2 * sensors.period
     observers = {"luenberger": luenberger(lin.A, lin.B, lin.C),

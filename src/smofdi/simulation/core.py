@@ -314,7 +314,14 @@ def frame_update(j, t, s, exo, loop, scenario, frames, ws, signals):  # pragma: 
     for r in range(p):
         y[r] = frames.ring[source, r]
     bank = frames.bank
-    if j > 0:
+    if j == 0:  # the observers start from the first measurement: z(0) = z + Z0 y_0
+        z, Z0 = frames.z, frames.Z0
+        for i in range(Z0.shape[0]):
+            acc = z[i]
+            for r in range(p):
+                acc += Z0[i, r] * y[r]
+            z[i] = acc
+    else:
         z, znew = frames.z, frames.znew
         offset = 0
         for o in range(bank.nz.shape[0]):

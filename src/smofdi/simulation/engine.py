@@ -292,8 +292,9 @@ class ClosedLoopRunner(BatchRunner):
         if sensors is None:
             return np.zeros((0, self.packed.p))
         errors = sensors.errors(scenario.seed, sensors.frames(scenario.duration), self.packed.p)
-        frame = np.floor(grid[:-1] * sensors.frame_rate + 1e-6).astype(np.int64)
-        return np.ascontiguousarray(errors[np.minimum(frame, errors.shape[0] - 1)])
+        # the frame each step starts in: the last frame time at or before the step's start
+        frame = np.maximum.accumulate(np.maximum(scenario.frame_steps(grid), 0))[:-1]
+        return np.ascontiguousarray(errors[frame])
 
     def grid(self, scenario: Scenario, step_rule: bool = True) -> np.ndarray:
         """Step times of ``scenario``: its ``dt``, shortened to the observers' step rule."""
@@ -377,21 +378,20 @@ class ClosedLoopRunner(BatchRunner):
         record[::int(scenario.record_every)] = True
         record[-1] = True
         errors = sensors.errors(scenario.seed, count, pk.p)
-        quantization = sensors.channel("quantization", pk.p)
-        deviation = (np.zeros(pk.n) if scenario.initial_state is None
-                     else np.asarray(scenario.initial_state, float))
-        y0 = pk.loop.C @ deviation + errors[0]  # the first measurement starts the observers
-        steps = quantization > 0
-        y0[steps] = quantization[steps] * np.floor(y0[steps] / quantization[steps] + 0.5)
+        # the observers start from the first measurement, which the loop takes (z0_maps),
+        # unless z0 gives their states
         if z0 is None:
-            z0 = [z @ y0 for z in pk.z0_maps]
-        z = np.concatenate([np.zeros(0)] + [np.asarray(v, float) for v in z0])
+            Z0 = np.vstack([np.zeros((0, pk.p)), *pk.z0_maps])
+            z = np.zeros(Z0.shape[0])
+        else:
+            z = np.concatenate([np.zeros(0)] + [np.asarray(v, float) for v in z0])
+            Z0 = np.zeros((z.size, pk.p))
         e = np.zeros
         frames = FrameRecord(
-            frame_at, record,
-            np.ascontiguousarray(errors), kernel_array(quantization),
-            e((sensors.delay + 1, pk.p)), bank, Ky1, kernel_array(z), e(max(z.size, 1)),
-            e(pk.p), e(pk.p), e((len(forms), pk.p)), e(pk.m), e(pk.m))
+            frame_at, record, np.ascontiguousarray(errors),
+            kernel_array(sensors.channel("quantization", pk.p)),
+            e((sensors.delay + 1, pk.p)), bank, Ky1, kernel_array(z), kernel_array(Z0),
+            e(max(z.size, 1)), e(pk.p), e(pk.p), e((len(forms), pk.p)), e(pk.m), e(pk.m))
         return frames, np.ascontiguousarray(frame_times[record]), frame_times
 
     def _exogenous(self, exogenous: Exogenous, t_grid, t_out, method: Tableau

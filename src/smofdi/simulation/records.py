@@ -130,7 +130,8 @@ class FrameRecord(NamedTuple):
     measurements (transport delay)   bank: the discrete-time observers (``F = Phi``,
     ``Bu = Gu``, ``Ky = Gy0``, ``Gn`` the injection's, see
     :func:`smofdi.observers.discrete.discretise`), ``Ky1`` the first-order-hold part on the
-    new measurement   z, znew (nz total): the observers' states (z starts at z(0))
+    new measurement   z, znew (nz total): the observers' states, ``z + Z0 y_0`` at the first
+    frame (Z0 (nz total, p): the maps from the first measurement, zero when z(0) is given)
     y, y_prev, nu (observers, p), u_prev, hold (m,): this and the last frame's signals
     """
 
@@ -142,6 +143,7 @@ class FrameRecord(NamedTuple):
     bank: ObserverBank
     Ky1: np.ndarray
     z: np.ndarray
+    Z0: np.ndarray
     znew: np.ndarray
     y: np.ndarray
     y_prev: np.ndarray

@@ -218,9 +218,7 @@ class Scenario:
         if self.sensors is not None:
             if not isinstance(self.sensors, Sensors):
                 raise ValueError(f"sensors must be a Sensors object, got {self.sensors!r}")
-            if self.sensors.delay * self.sensors.period >= self.duration:
-                raise ValueError(f"sensor delay of {self.sensors.delay} frames is not "
-                                 f"shorter than the run ({self.duration:g} s)")
+            self.sensors.check_delay(self.duration)
         object.__setattr__(self, "maneuver", maneuver(self.maneuver))
         if int(self.record_every) < 1:
             raise ValueError("record_every must be a positive integer")
@@ -284,9 +282,7 @@ class Scenario:
 
     def restarts(self, grid: np.ndarray) -> np.ndarray:
         """For each step of ``grid``, whether it starts on a breakpoint or a frame."""
-        flags = np.zeros(grid.size - 1, dtype=bool)
-        flags[np.searchsorted(grid, self._grid_points[:-1])] = True
-        return flags
+        return _restart_flags(grid, self._grid_points)
 
     def frame_steps(self, grid: np.ndarray) -> np.ndarray:
         """For each point of ``grid``, the number of the frame at that time (-1: none)."""
@@ -304,6 +300,12 @@ def _grid_points(breakpoints: tuple, duration: float, rate: float) -> np.ndarray
     return np.union1d(points, frames[~near])  # a frame on a breakpoint is that point
 
 
+def _restart_flags(grid: np.ndarray, points: np.ndarray) -> np.ndarray:
+    flags = np.zeros(grid.size - 1, dtype=bool)
+    flags[np.searchsorted(grid, points[:-1])] = True
+    return flags
+
+
 def _frame_steps(grid: np.ndarray, duration: float, rate: float | None) -> np.ndarray:
     at = np.full(grid.size, -1, dtype=np.int64)
     if rate is not None:
@@ -317,6 +319,4 @@ def _layout(breakpoints: tuple, dt: float, duration: float, rate: float | None):
     points = (np.array(breakpoints) if rate is None
               else _grid_points(breakpoints, duration, rate))
     grid = _uniform_pieces(points, dt)
-    restarts = np.zeros(grid.size - 1, dtype=bool)
-    restarts[np.searchsorted(grid, points[:-1])] = True
-    return grid, restarts, _frame_steps(grid, duration, rate)
+    return grid, _restart_flags(grid, points), _frame_steps(grid, duration, rate)

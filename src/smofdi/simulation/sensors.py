@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Sensors", "OBSERVER_KINDS", "FRAME_RATES", "frame_times"]
+__all__ = ["Sensors", "OBSERVER_KINDS", "FRAME_RATES", "frame_times", "frame_count"]
 
 #: how the observers run with sensors
 OBSERVER_KINDS = ("discrete", "continuous")
@@ -33,10 +33,14 @@ OBSERVER_KINDS = ("discrete", "continuous")
 FRAME_RATES = (20.0, 1000.0)
 
 
+def frame_count(duration: float, rate: float) -> int:
+    """The number of frame times ``0, T, 2T, ...`` in ``[0, duration]`` at ``rate`` Hz."""
+    return math.floor(duration * rate * (1 + 1e-12)) + 1
+
+
 def frame_times(duration: float, rate: float) -> np.ndarray:
     """The frame times ``0, T, 2T, ...`` in ``[0, duration]`` at ``rate`` Hz."""
-    count = math.floor(duration * rate * (1 + 1e-12)) + 1
-    return np.arange(count) * (1.0 / rate)
+    return np.arange(frame_count(duration, rate)) * (1.0 / rate)
 
 
 def _channels(value, name: str, positive: bool = False) -> tuple[float, ...] | None:
@@ -117,7 +121,7 @@ class Sensors:
 
     def frames(self, duration: float) -> int:
         """The number of frame times ``0, T, 2T, ...`` in ``[0, duration]``."""
-        return math.floor(duration * self.frame_rate * (1 + 1e-12)) + 1
+        return frame_count(duration, self.frame_rate)
 
     def frame_times(self, duration: float) -> np.ndarray:
         return frame_times(duration, self.frame_rate)
@@ -130,10 +134,15 @@ class Sensors:
             if value is not None and len(value) not in (1, p):
                 raise ValueError(f"sensor {name} needs {p} entries (one per output) or one "
                                  f"for all, got {len(value)}")
+        self.check_delay(duration)
+
+    def check_delay(self, duration: float) -> None:
+        """Raise ``ValueError`` when the transport delay is not shorter than a run of
+        ``duration`` seconds."""
         if self.delay * self.period >= duration:
-            raise ValueError(f"sensor delay of {self.delay} frames ({self.delay * self.period:g}"
-                             f" s at {self.frame_rate:g} Hz) is not shorter than the run "
-                             f"({duration:g} s)")
+            raise ValueError(f"sensor delay of {self.delay} frames is not shorter than the run "
+                             f"({self.delay * self.period:g} s at {self.frame_rate:g} Hz, the "
+                             f"run {duration:g} s)")
 
     def channel(self, name: str, p: int) -> np.ndarray:
         """``noise_std``, ``bias`` or ``quantization`` as a ``(p,)`` array (zeros for none)."""
