@@ -111,6 +111,20 @@ def test_estimation_refuses_to_separate_lambda_from_a_flat_command():
     assert estimate_fault(-0.8 * u_c, u_c).kind == "unknown"
 
 
+def test_a_drift_is_told_from_a_bias_and_a_stuck_surface():
+    """g_hat = b + r t with a moving command: drift, with the rate; the same ramp without
+    the command's share is not read as a stuck surface that the command follows."""
+    rng = np.random.default_rng(12)
+    t = np.linspace(0.0, 5.0, 1000)
+    u = 0.01 * np.sin(3.0 * t) - 0.004 * t  # the loop leaning against the ramp
+    g = 0.001 + 0.004 * t + rng.normal(0.0, 2e-5, t.size)
+    e = estimate_fault(g, u, t)
+    assert e.kind == "drift" and e.rate == pytest.approx(0.004, rel=0.01)
+    assert abs(e.rate - 0.004) <= 4 * e.rate_std
+    flat = estimate_fault(0.003 + rng.normal(0.0, 2e-5, t.size), u, t)
+    assert flat.kind == "bias" and flat.offset == pytest.approx(0.003, rel=0.01)
+
+
 # ---------------------------------------------------------------- metrics
 def test_run_metrics_on_known_cases():
     fault = Stuck(2, 5.0, 10.0, value=0.006)
@@ -126,9 +140,37 @@ def test_run_metrics_on_known_cases():
     assert run_metrics([], 7.0).false_alarm
     wrong = run_metrics([fault], 5.1, isolated=1)
     assert wrong.correct_isolation is False
+    # an ambiguity set holding the faulty actuator is not a correct isolation
     ambiguous = run_metrics([Stuck(4, 5.0, 10.0, value=0.006)], 5.1, isolated=3,
                             candidates=(3, 4))
-    assert ambiguous.correct_isolation
+    assert ambiguous.correct_isolation is False and ambiguous.ambiguous_isolation
+    wrong_pair = run_metrics([fault], 5.1, isolated=3, candidates=(3, 4))
+    assert wrong_pair.correct_isolation is False and wrong_pair.ambiguous_isolation is False
+
+
+def test_stuck_values_are_scored_against_the_surface_position():
+    """An absolute stuck value and a hard-over (stuck at the stop) are compared with the
+    estimate as positions: the estimate is a deviation from trim, the truth converted by the
+    fault's own model; the kind of a hard-over is 'stuck'."""
+    from smofdi.detection.estimation import FaultEstimate
+    from smofdi.faults import HardOver
+
+    trim = np.array([-0.05, -0.05, 0.01, -0.01])
+    limit = math.radians(20.0)
+    estimate = FaultEstimate("stuck", 0.0, 0.0, 0.12, 1e-3, 100)  # deviation from trim
+    absolute = Stuck(1, 5.0, 10.0, value=0.07, absolute=True)  # 0.07 absolute = 0.12 dev.
+    m = run_metrics([absolute], 5.02, 1, (1,), estimate, trim, limit)
+    assert m.estimate_error == pytest.approx(0.0, abs=1e-15) and m.kind_correct
+    relative = Stuck(1, 5.0, 10.0, value=0.07)  # as a deviation: 0.05 off
+    assert run_metrics([relative], 5.02, 1, (1,), estimate, trim, limit).estimate_error == \
+        pytest.approx(0.05)
+    hard = HardOver(3, 5.0, 10.0, direction=-1)  # -limit absolute = -limit - 0.01 deviation
+    at_stop = FaultEstimate("stuck", 0.0, 0.0, -limit - 0.01, 1e-3, 100)
+    m = run_metrics([hard], 5.02, 3, (3,), at_stop, trim, limit)
+    assert m.estimate_error == pytest.approx(0.0, abs=1e-15) and m.kind_correct
+    assert m.estimate_relative_error == pytest.approx(0.0, abs=1e-15)
+    bias = FaultEstimate("bias", 1.0, 0.0, -limit - 0.01, 1e-3, 100)
+    assert run_metrics([hard], 5.02, 3, (3,), bias, trim, limit).kind_correct is False
 
 
 def test_summary_statistics_on_known_cases():
@@ -169,12 +211,10 @@ def test_paper_stuck_faults_are_detected_fast_and_isolated(calibrated, actuator)
     diagnosis = scheme.diagnose(result)
     metrics = diagnosis.metrics([fault])
     assert metrics.detected and 0.0 <= metrics.delay <= 0.1
-    isolation = diagnosis.isolation
-    if actuator <= 2:
-        assert isolation.actuator == actuator and isolation.confidence > 0.5
-    else:  # the two half-rudders have the same column of B: isolated to the pair
-        assert isolation.candidates == (3, 4)
-    assert diagnosis.estimate.kind == "stuck"
+    isolation = diagnosis.isolation  # each input to itself, the rudders too (canted fins)
+    assert isolation.candidates == (actuator,) and isolation.confidence > 0.5
+    assert metrics.correct_isolation and not metrics.ambiguous_isolation
+    assert diagnosis.estimate.kind == "stuck" and metrics.kind_correct
     assert diagnosis.estimate.offset == pytest.approx(0.006, abs=0.002)
 
 
@@ -221,10 +261,12 @@ def test_an_interval_holding_both_0_and_1_is_not_called_stuck():
     n = 200
     u_c = 0.002 * np.sin(np.linspace(0.0, 6.0, n))
     g_hat = (0.94 - 1.0) * u_c + rng.normal(0.0, 8.5e-3, n)
-    estimate = estimate_fault(g_hat, u_c)
-    low, high = estimate.lam - 3 * estimate.lam_std, estimate.lam + 3 * estimate.lam_std
-    assert low < 0.0 < 1.0 < high and estimate.lam_std < 0.5  # the case the rule is about
-    assert estimate.kind != "stuck"
+    X = np.column_stack([u_c, np.ones(n)])  # the free fit by plain least squares
+    coef, rss, *_ = np.linalg.lstsq(X, g_hat, rcond=None)
+    std = np.sqrt(rss[0] / (n - 2) * np.linalg.inv(X.T @ X)[0, 0])
+    low, high = 1 + coef[0] - 3 * std, 1 + coef[0] + 3 * std
+    assert low < 0.0 < 1.0 < high and std < 0.5  # the case the rule is about
+    assert estimate_fault(g_hat, u_c).kind != "stuck"
     # a real stuck fault (lambda = 0, the interval far from 1) still is
     stuck = estimate_fault(-u_c + 0.006 + rng.normal(0.0, 1e-5, n), u_c)
     assert stuck.kind == "stuck" and abs(stuck.offset - 0.006) < 1e-4

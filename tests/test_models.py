@@ -57,8 +57,10 @@ def test_atmosphere_rejects_altitudes_outside_the_model():
 
 # ---------------------------------------------------------------- coefficient sets
 def reference_model():
-    """The flight condition of hsv-aero-data.md section 5.2."""
-    return HSVModel.build(velocity=4590.288, atmosphere="exponential")
+    """The flight condition of hsv-aero-data.md section 5.2 (its single fin, the rudder
+    split into two halves)."""
+    return HSVModel.build("winged-cone-single-fin", velocity=4590.288,
+                          atmosphere="exponential")
 
 
 def test_dynamic_pressure_and_gravity_of_the_reference_condition():
@@ -95,7 +97,7 @@ def test_winged_cone_derivatives_reproduce_table_5_2():
 
 
 def test_winged_cone_trim_reproduces_section_5_2():
-    model = HSVModel.build(velocity=4590.288, atmosphere="exponential")
+    model = reference_model()
     # the reference used g0 = 9.81; gravity enters through CL_req = G / (q S)
     point = model.trim()
     alpha_ref = 2.608 + (9.80665 / 9.81 - 1) * 0.02992 / 0.6791 * 180 / math.pi

@@ -99,10 +99,7 @@ def test_paper_results_hold_for_every_case(paper_output):
         case = own[f"stuck_{i}"]
         assert case["detected"] and 0.0 <= case["delay"] <= 0.1, (i, case["delay"])
         assert case["false_alarm"] is False
-        if i <= 2:
-            assert case["isolated_actuator"] == i
-        else:  # the two half-rudders have one column of B: isolated to the pair
-            assert sorted(case["isolation"]["candidates"]) == [3, 4]
+        assert case["isolation"]["candidates"] == [i]  # each input to itself
         assert case["fault_kind"] == "stuck"
         assert abs(case["estimate"]["offset"] - 0.006) < 0.002
     for loss, lam in ((80, 0.2), (60, 0.4)):  # large PLOE detected without excitation

@@ -221,11 +221,19 @@ def test_paper_linear_model_fails_assumption_2_with_all_actuators():
 
 
 def test_dependent_actuator_columns_fail_the_rank_condition(linear):
-    # the winged-cone's two half-rudders have the same effect: rank(B) = 3
+    from smofdi.models import HSVModel
+
+    # the single fin's two half-rudders have the same effect: rank(B) = 3
+    single = HSVModel.build("winged-cone-single-fin").linearize()
     with pytest.raises(ConditionError, match=r"full column rank: rank = 3 < q = 4") as info:
-        design_smo(linear.A, linear.B, linear.C, linear.D)
+        design_smo(single.A, single.B, single.C, single.D)
     assert info.value.condition == "rank"
     assert "actuators:1,2+uncertainty" in str(info.value)
+    # the canted fins meet the rank condition, but (A, B, C) has a zero at s = 0
+    # (Assumption 2): the paper's all-actuator choice still fails on the own model
+    with pytest.raises(ConditionError, match=r"invariant zero\(s\) \[-?0\.\]") as info:
+        design_smo(linear.A, linear.B, linear.C, linear.D)
+    assert info.value.condition == "minimum-phase"
 
 
 def test_hsv_linearisation_gets_a_working_design(linear):

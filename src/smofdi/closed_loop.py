@@ -30,6 +30,11 @@ class ClosedLoop:
     linear: LinearModel
     lqr: LQRDesign
 
+    @property
+    def position_limit(self) -> float:
+        """The surfaces' travel [rad] (absolute deflection), from the vehicle file."""
+        return self.model.vehicle.position_limit
+
     def simulator(self, observers=(), limits: ActuatorLimits | None = None, K=None
                   ) -> Simulator:
         """A :class:`Simulator` of this loop with the given observers."""

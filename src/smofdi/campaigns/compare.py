@@ -44,7 +44,8 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
     (run, detector). Writes ``comparison.csv``, ``comparison.json`` and ``report.html`` when
     ``out`` is given."""
     loop = closed_loop(HSVModel.build(config.vehicle, config.aero))
-    detectors = build_detectors(loop.linear, config.sigma, baselines, sensors=config.sensors)
+    detectors = build_detectors(loop.linear, config.sigma, baselines, sensors=config.sensors,
+                                position_limit=loop.position_limit)
     nominal = loop.simulator(observers=_all_observers(detectors))
     # every detector calibrated on the same fault-free flights, drawn like the campaign's
     # own (dispersions, sensors) with other noise seeds

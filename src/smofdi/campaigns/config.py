@@ -45,7 +45,7 @@ class CampaignConfig:
     calibration_runs: int = 40
     false_alarm_rate: float = 0.01
     margin: float = 2.0
-    sigma: float = 1e-3
+    sigma: float | None = None  # None: rho / LAYER_GAIN (smofdi.detection.scheme)
     kinds: tuple[str, ...] = ("stuck", "ploe")
     actuators: tuple[int, ...] = (1, 2, 3, 4)
     stuck_values: tuple[float, ...] = (0.006,)

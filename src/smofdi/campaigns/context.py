@@ -46,7 +46,8 @@ def _design(config: CampaignConfig) -> CampaignContext:
     key = _digest(config)
     if key not in _DESIGNS:
         loop = closed_loop(HSVModel.build(config.vehicle, config.aero))
-        scheme = build_scheme(loop.linear, sigma=config.sigma, sensors=config.sensors)
+        scheme = build_scheme(loop.linear, sigma=config.sigma, sensors=config.sensors,
+                              position_limit=loop.position_limit)
         _DESIGNS[key] = CampaignContext(loop, scheme, loop.simulator(observers=scheme.observers()))
     return _DESIGNS[key]
 

@@ -52,8 +52,12 @@ def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
             isolation_confidence=iso.confidence if iso else None,
             candidates=",".join(map(str, iso.candidates)) if iso else "",
             correct_isolation=metrics.correct_isolation,
-            estimate_kind=est.kind if est else None, lambda_hat=est.lam if est else None,
-            offset_hat=est.offset if est else None, estimate_error=metrics.estimate_error,
+            ambiguous_isolation=metrics.ambiguous_isolation,
+            estimate_kind=est.kind if est else None, kind_correct=metrics.kind_correct,
+            lambda_hat=est.lam if est else None, offset_hat=est.offset if est else None,
+            estimate_error=metrics.estimate_error,
+            estimate_relative_error=metrics.estimate_relative_error,
+            sliding_lost_fraction=diagnosis.sliding_lost_fraction,
             peak_before=peak_before, peak_after=peak_after)
     except Exception as exc:  # a failing run is recorded, the campaign goes on
         row.update(status="failed", message=f"{type(exc).__name__}: {exc}")

@@ -20,9 +20,11 @@ from .config import CampaignConfig
 __all__ = ["CampaignStore", "chunk_ids", "typed_rows"]
 
 _FLOATS = ("size", "onset", "eta_amplitude", "mass_scale", "t_end", "detection_time", "delay",
-           "isolation_confidence", "lambda_hat", "offset_hat", "estimate_error", "peak_before",
+           "isolation_confidence", "lambda_hat", "offset_hat", "estimate_error",
+           "estimate_relative_error", "sliding_lost_fraction", "peak_before",
            "peak_after") + tuple(f"x0_{j}" for j in range(6))
-_BOOLS = ("detected", "false_alarm", "missed", "correct_isolation")
+_BOOLS = ("detected", "false_alarm", "missed", "correct_isolation", "ambiguous_isolation",
+          "kind_correct")
 _INTS = ("run", "actuator", "noise_seed", "isolated_actuator")
 _STRINGS = ("kind", "status", "message", "candidates", "estimate_kind")
 
@@ -39,7 +41,8 @@ COLUMNS = ("run", "kind", "actuator", "size", "onset", *(f"x0_{j}" for j in rang
            "eta_amplitude", "mass_scale", "noise_seed", "status", "message", "t_end",
            "detected", "detection_time", "delay", "false_alarm", "missed",
            "isolated_actuator", "isolation_confidence", "candidates", "correct_isolation",
-           "estimate_kind", "lambda_hat", "offset_hat", "estimate_error", "peak_before",
+           "ambiguous_isolation", "estimate_kind", "kind_correct", "lambda_hat", "offset_hat",
+           "estimate_error", "estimate_relative_error", "sliding_lost_fraction", "peak_before",
            "peak_after")
 
 

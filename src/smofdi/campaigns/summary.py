@@ -52,13 +52,22 @@ def summarise_campaign(frame: pd.DataFrame) -> dict:
                         "delay_median": float(group.delay.median()) if group.delay.notna().any()
                         else None,
                         "isolation_accuracy": _rate(group.correct_isolation),
+                        "ambiguous_isolation_rate": _rate(group.ambiguous_isolation),
+                        "kind_accuracy": _rate(group.kind_correct),
                         "estimate_error_median": float(group.estimate_error.median())
-                        if group.estimate_error.notna().any() else None})
+                        if group.estimate_error.notna().any() else None,
+                        "estimate_relative_error_max": float(
+                            group.estimate_relative_error.max())
+                        if group.estimate_relative_error.notna().any() else None})
     confusion = {}
     detected = faulty[faulty.detected & ~faulty.false_alarm]
     for actuator, group in detected.groupby("actuator"):
         counts = group.isolated_actuator.fillna(0).astype(int).value_counts().to_dict()
         confusion[str(int(actuator))] = {str(k): int(v) for k, v in counts.items()}
+    kinds = {}  # true kind -> estimated kind -> runs
+    for kind, group in detected.groupby("kind"):
+        counts = group.estimate_kind.fillna("none").astype(str).value_counts().to_dict()
+        kinds[str(kind)] = {str(k): int(v) for k, v in counts.items()}
     delays = faulty.delay.dropna()
     return {
         "runs": int(len(frame)),
@@ -74,8 +83,11 @@ def summarise_campaign(frame: pd.DataFrame) -> dict:
                   "p90": float(delays.quantile(0.9)) if len(delays) else None,
                   "max": float(delays.max()) if len(delays) else None},
         "isolation_accuracy": _rate(detected.correct_isolation),
+        "ambiguous_isolation_rate": _rate(detected.ambiguous_isolation),
+        "kind_accuracy": _rate(detected.kind_correct),
         "by_size": by_size,
         "isolation_confusion": confusion,
+        "kind_confusion": kinds,
         "roc": roc_curve(frame).to_dict("records"),
     }
 
@@ -145,6 +157,23 @@ def _figures(frame: pd.DataFrame, summary: dict) -> dict[str, bytes]:
     axis.set_ylabel("faulty actuator")
     fig.tight_layout()
     out["isolation_confusion.png"] = _png(fig)
+    true_kinds = sorted(summary["kind_confusion"])
+    found = ["stuck", "bias", "drift", "ploe", "unknown", "none"]
+    fig, axis = plt.subplots(figsize=(5.5, 0.6 * max(len(true_kinds), 1) + 2))
+    matrix = np.zeros((max(len(true_kinds), 1), len(found)))
+    for i, true in enumerate(true_kinds):
+        for kind, count in summary["kind_confusion"][true].items():
+            matrix[i, found.index(kind) if kind in found else found.index("unknown")] += count
+    axis.imshow(matrix, cmap="Blues", aspect="auto")
+    for i in range(matrix.shape[0]):
+        for j in range(len(found)):
+            axis.text(j, i, int(matrix[i, j]), ha="center", va="center")
+    axis.set_xticks(range(len(found)), found)
+    axis.set_yticks(range(len(true_kinds)), true_kinds)
+    axis.set_xlabel("estimated kind (none: not isolated)")
+    axis.set_ylabel("true kind")
+    fig.tight_layout()
+    out["kind_confusion.png"] = _png(fig)
     return out
 
 
@@ -168,7 +197,8 @@ def write_summary(frame: pd.DataFrame, folder: str | Path, config=None) -> dict:
     table = pd.DataFrame(summary["by_size"]).to_html(index=False, float_format="%.3g")
     head = {k: summary[k] for k in ("runs", "completed", "diverged", "failed",
                                     "false_alarm_rate", "detection_probability",
-                                    "isolation_accuracy")}
+                                    "isolation_accuracy", "ambiguous_isolation_rate",
+                                    "kind_accuracy")}
     html = ("<!DOCTYPE html><html><head><meta charset='utf-8'><title>campaign</title>"
             "<style>body{font-family:sans-serif;max-width:1100px;margin:2em auto}"
             "table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:2px 6px}"

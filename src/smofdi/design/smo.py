@@ -343,7 +343,8 @@ def design_smo(A, B=None, C=None, D=None, *, unknown_input="actuators",
                rho: float | None = None, sigma: float = 0.001, bounds: dict | None = None,
                solver: str | None = None, lv_rate: float | None = None, eps: float = 1e-6,
                pole_radius: float = 20.0, decay_rate: float | None = None, name: str = "smo",
-               uncertainty=None, frame_rate: float | None = None) -> SMODesign:
+               uncertainty=None, frame_rate: float | None = None,
+               layer_gain: float | None = None) -> SMODesign:
     """Design the sliding mode observer of Section 3 for ``(A, B, C, D)``.
 
     Parameters
@@ -354,6 +355,10 @@ def design_smo(A, B=None, C=None, D=None, *, unknown_input="actuators",
     unknown_input : spec  see :func:`parse_unknown_input`; default all actuators (the paper)
     rho : float, optional  switching gain; default the bound of eq. (24) from ``bounds``
     sigma : float  boundary layer of eq. (11)
+    layer_gain : float, optional  [1/s] give the boundary layer as ``sigma = rho /
+        layer_gain`` instead: the injection's gain inside the layer (which sets how fast the
+        output error is held and so the integration step) stays the same whatever ``rho``
+        the bounds call for, and a larger ``rho`` only widens the layer
     bounds : dict  ``tau, kappa, Theta, rho0`` of eq. (24) (defaults :data:`DEFAULT_BOUNDS`)
     solver : ``"CLARABEL"`` or ``"SCS"`` (default: Clarabel, SCS as fallback)
     lv_rate : ``a`` of ``l_v = -a I`` (default: smallest feasible power of two)
@@ -384,6 +389,8 @@ def design_smo(A, B=None, C=None, D=None, *, unknown_input="actuators",
         raise DesignError(f"sigma (boundary layer) must be positive, got {sigma}")
     if rho is not None and not (np.isfinite(rho) and rho > 0):
         raise DesignError(f"rho must be positive, got {rho}")
+    if layer_gain is not None and not (np.isfinite(layer_gain) and layer_gain > 0):
+        raise DesignError(f"layer_gain must be a positive number of 1/s, got {layer_gain}")
     used = check_bounds(bounds)
     choice = parse_unknown_input(unknown_input, B.shape[1])
     if choice.uncertainty and D.shape[1] == 0:
@@ -406,6 +413,8 @@ def design_smo(A, B=None, C=None, D=None, *, unknown_input="actuators",
     T2, L, G, sliding_poles = _gains(form, lmi)
     W = np.linalg.pinv(form.E2)  # g_hat = E2^+ nu on the sliding surface
     rho = _switching_gain(form, residual, used) if rho is None else float(rho)
+    if layer_gain is not None:
+        sigma = rho / float(layer_gain)
     if frame_rate is not None:
         if not (np.isfinite(frame_rate) and frame_rate > 0):
             raise DesignError(f"frame_rate must be a positive number of Hz, got {frame_rate}")

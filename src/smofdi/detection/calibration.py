@@ -64,7 +64,8 @@ def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver: st
     calibrated on ``runs`` fault-free flights with ``sensors``, and the simulator that
     carries its observers. With sensors that run the observers by frames the scheme is
     designed for that frame rate."""
-    scheme = scheme or build_scheme(loop.linear, sensors=sensors)
+    scheme = scheme or build_scheme(loop.linear, sensors=sensors,
+                                    position_limit=loop.position_limit)
     simulator = loop.simulator(observers=scheme.observers())
     scenarios = calibration_scenarios(runs, rng, duration=duration, dt=dt, maneuver=maneuver,
                                       uncertainty=uncertainty, spread=spread,

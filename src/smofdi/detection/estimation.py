@@ -1,24 +1,60 @@
-"""Fault estimation: stuck value and remaining effectiveness from the reconstruction.
+"""Fault estimation: the kind, the stuck value, bias, drift rate or remaining effectiveness,
+from the reconstruction over the fault window.
 
-With the fault on actuator ``i`` the reconstruction follows ``g_i = (lambda_i - 1) u_c,i + f_i``
-(eq. (9)); least squares of ``g_hat_i`` on ``[u_c,i, 1]`` over a window gives
-``lambda_hat = 1 + a`` and ``f_hat = b`` with their standard errors.
+With the fault on actuator ``i`` the isolation observer reconstructs
+``g_i = (lambda_i - 1) u_l,i + f_i`` (eq. (9)), ``u_l`` the command after the actuator limits
+(what a healthy surface does). Each fault kind is a model of ``g_hat`` with its own
+parameters, fitted by least squares over the window:
+
+=========  =====================================  ==========================
+kind       model of ``g_hat``                     the surface's deflection
+=========  =====================================  ==========================
+stuck      ``f - u_l``                            ``f`` (held)
+bias       ``b``                                  ``u_l + b``
+drift      ``b + r (t - t_0)``                    ``u_l + b + r (t - t_0)``
+ploe       ``(lambda - 1) u_l``, ``0 < lambda < 1``  ``lambda u_l``
+=========  =====================================  ==========================
+
+The kind is the model with the smallest residual when every other model leaves at least
+:data:`EVIDENCE` times more (drift, with two parameters, must leave ``EVIDENCE`` times
+less than every one-parameter kind; PLOE needs ``MIN_EFFECTIVENESS <= lambda_hat < 1``); otherwise the data do not tell the kinds apart (a command
+that hardly moves makes stuck, bias and PLOE alike) and the kind is ``unknown``. Standard
+errors account for the serial correlation of the residuals (an AR(1) effective sample size),
+so they are not the over-confident ones of independent samples.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["FaultEstimate", "estimate_fault"]
+__all__ = ["FaultEstimate", "estimate_fault", "EVIDENCE", "KINDS", "RECONSTRUCTION_FLOOR",
+           "RECONSTRUCTION_RELATIVE"]
+
+KINDS = ("stuck", "bias", "drift", "ploe")
+#: how many times more residual every other kind must leave
+EVIDENCE = 2.0
+#: a PLOE leaving less effectiveness than this is not told from a stuck surface (both
+#: hardly follow the command); the kind is then decided between stuck and the others
+MIN_EFFECTIVENESS = 0.15
+#: the reconstruction's error model: ``floor`` [rad] plus a part proportional to ``g_hat``.
+#: The boundary layer's lag alone is ``a / LAYER_GAIN`` of ``g`` (0.6 % for the HSV bank);
+#: the linearisation's error grows as the loop drives the surfaces and the vehicle from
+#: trim, which a large ``g`` means (6 % at ``g`` = 0.14 rad after a stuck flap).
+RECONSTRUCTION_FLOOR = 1e-4
+RECONSTRUCTION_RELATIVE = 0.05
 
 
 @dataclass(frozen=True)
 class FaultEstimate:
-    """``kind`` is ``stuck``, ``ploe``, ``bias`` or ``unknown``; ``lam`` the remaining
-    effectiveness, ``offset`` the stuck value / bias [rad] (deviation from trim), each with a
-    standard error; ``samples`` the points used."""
+    """``kind`` is one of :data:`KINDS` or ``unknown``; ``lam`` the remaining effectiveness,
+    ``offset`` the stuck value or bias [rad] (deviation from trim), ``rate`` the drift
+    [rad/s], each with its standard error, for the chosen kind (``stuck``: ``lam = 0``;
+    ``bias``, ``drift``: ``lam = 1``; ``ploe``: ``offset = 0``; ``unknown``: the free fit
+    ``g_hat = (lam - 1) u_l + offset``); ``samples`` the points used; ``residuals`` the RMS
+    residual of each kind's fit [rad]."""
 
     kind: str
     lam: float
@@ -26,52 +62,105 @@ class FaultEstimate:
     offset: float
     offset_std: float
     samples: int
+    rate: float = 0.0
+    rate_std: float = 0.0
+    residuals: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "lambda": self.lam, "lambda_std": self.lam_std,
                 "stuck_value": self.offset if self.kind == "stuck" else None,
-                "offset": self.offset, "offset_std": self.offset_std, "samples": self.samples}
+                "offset": self.offset, "offset_std": self.offset_std,
+                "drift_rate": self.rate if self.kind == "drift" else None,
+                "drift_rate_std": self.rate_std if self.kind == "drift" else None,
+                "samples": self.samples,
+                "residuals": {k: v for k, v in self.residuals.items()}}
 
 
-def estimate_fault(g_hat: np.ndarray, u_c: np.ndarray) -> FaultEstimate:
-    """Fit ``g_hat = a u_c + b`` (1-D arrays over the estimation window) and classify.
+def _fit(X: np.ndarray, y: np.ndarray, w: np.ndarray):
+    """Weighted least squares ``y = X theta`` (weights ``w``, the inverse error standard
+    deviations): ``(theta, standard errors, RMS weighted residual)``, the errors from the
+    AR(1) effective sample size of the residuals."""
+    n, k = X.shape
+    X, y = X * w[:, None], y * w
+    theta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    residual = y - X @ theta
+    rss = float(residual @ residual)
+    r1 = 0.0
+    if n > 3 and rss > 0:
+        r1 = float(np.clip(residual[1:] @ residual[:-1] / rss, 0.0, 0.999))
+    effective = max(n * (1.0 - r1) / (1.0 + r1), k + 1.0)
+    s2 = rss / max(effective - k, 1.0)
+    try:
+        std = np.sqrt(np.maximum(np.diag(np.linalg.inv(X.T @ X)) * s2 * n / effective, 0.0))
+    except np.linalg.LinAlgError:
+        std = np.full(k, np.inf)
+    return theta, std, math.sqrt(rss / max(n, 1))
 
-    Classification, with ``s`` the standard errors and ``A = rms(a u_c)`` the size of the
-    command-proportional part: ``stuck`` when ``lambda_hat`` is within ``max(0.15, 3 s)`` of 0
-    and more than ``3 s`` from 1 (an interval holding both 0 and 1 tells nothing);
-    ``ploe`` when ``lambda_hat`` lies in (0, 1), clear of 1 by ``3 s``, and ``|b| <= 0.25 A``;
-    ``bias`` when ``lambda_hat`` is within ``max(0.1, 3 s)`` of 1 and ``b`` is significant;
-    ``unknown`` otherwise (including a command too flat to separate ``a`` from ``b``).
-    """
+
+def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = None
+                   ) -> FaultEstimate:
+    """Fit every kind's model to ``g_hat`` (1-D, over the fault window, samples with the
+    sliding lost already removed) against ``u_l`` and the times ``t`` (default the sample
+    index) and classify, as the module says."""
     g_hat = np.asarray(g_hat, float)
-    u_c = np.asarray(u_c, float)
+    u_l = np.asarray(u_l, float)
     n = g_hat.size
     if n < 3:
         return FaultEstimate("unknown", np.nan, np.inf, np.nan, np.inf, n)
-    X = np.column_stack([u_c, np.ones(n)])
-    if np.std(u_c) <= 1e-9 or np.linalg.cond(X) > 1e8:  # lambda and f cannot be separated
-        return FaultEstimate("unknown", np.nan, np.inf, float(np.mean(g_hat)), np.inf, n)
-    coef, *_ = np.linalg.lstsq(X, g_hat, rcond=None)
-    residual = g_hat - X @ coef
-    dof = max(n - 2, 1)
-    s2 = float(residual @ residual) / dof
-    try:
-        cov = s2 * np.linalg.inv(X.T @ X)
-        std = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    except np.linalg.LinAlgError:
-        std = np.array([np.inf, np.inf])
-    a, b = coef
-    lam, offset = 1.0 + a, b
-    lam_std, offset_std = float(std[0]), float(std[1])
-    proportional = float(np.sqrt(np.mean((a * u_c) ** 2)))
-    if not np.isfinite(lam_std) or lam_std > 0.5:
-        kind = "unknown"
-    elif abs(lam) <= max(0.15, 3 * lam_std) and abs(lam - 1.0) > 3 * lam_std:
-        kind = "stuck"  # lambda = 0 within the interval, and 1 (a healthy gain) outside it
-    elif 0.0 < lam < 1.0 and abs(offset) <= 0.25 * proportional and 1.0 - lam > 3 * lam_std:
-        kind = "ploe"
-    elif abs(lam - 1.0) <= max(0.1, 3 * lam_std) and abs(offset) > 3 * offset_std:
-        kind = "bias"
-    else:
-        kind = "unknown"
-    return FaultEstimate(kind, float(lam), lam_std, float(offset), offset_std, n)
+    t = np.arange(n, dtype=float) if t is None else np.asarray(t, float)
+    ones = np.ones((n, 1))
+    # the reconstruction's error grows with the reconstructed input (relative weights),
+    # above a floor: the model's, or the noise of g_hat (from its sample-to-sample steps),
+    # so that noise does not choose the weights
+    noise = 1.4826 * float(np.median(np.abs(np.diff(g_hat)))) / math.sqrt(2.0)
+    w = 1.0 / np.hypot(max(RECONSTRUCTION_FLOOR, 3.0 * noise),
+                       RECONSTRUCTION_RELATIVE * g_hat)
+    fits = {
+        "stuck": _fit(ones, g_hat + u_l, w),
+        "bias": _fit(ones, g_hat, w),
+        "drift": _fit(np.column_stack([ones, t - t[0]]), g_hat, w),
+    }
+    moves = np.std(u_l) > 1e-9
+    if moves:
+        fits["ploe"] = _fit(u_l[:, None], g_hat, w)
+    residuals = {kind: fit[2] for kind, fit in fits.items()}
+    kind = _classify(fits, moves)
+    if kind == "stuck":
+        (f,), (f_std,), _ = fits["stuck"]
+        return FaultEstimate("stuck", 0.0, 0.0, float(f), float(f_std), n,
+                             residuals=residuals)
+    if kind == "bias":
+        (b,), (b_std,), _ = fits["bias"]
+        return FaultEstimate("bias", 1.0, 0.0, float(b), float(b_std), n, residuals=residuals)
+    if kind == "drift":
+        (b, r), (b_std, r_std), _ = fits["drift"]
+        return FaultEstimate("drift", 1.0, 0.0, float(b), float(b_std), n, float(r),
+                             float(r_std), residuals=residuals)
+    if kind == "ploe":
+        (a,), (a_std,), _ = fits["ploe"]
+        return FaultEstimate("ploe", float(1.0 + a), float(a_std), 0.0, 0.0, n,
+                             residuals=residuals)
+    if moves:  # the free fit, for what it tells
+        (a, b), (a_std, b_std), _ = _fit(np.column_stack([u_l, ones]), g_hat, w)
+        return FaultEstimate("unknown", float(1.0 + a), float(a_std), float(b), float(b_std),
+                             n, residuals=residuals)
+    return FaultEstimate("unknown", np.nan, np.inf, float(np.mean(g_hat)), np.inf, n,
+                         residuals=residuals)
+
+
+def _classify(fits: dict, moves: bool) -> str:
+    """The kind whose residual every other kind exceeds :data:`EVIDENCE`-fold, or
+    ``unknown``; drift has two parameters (it holds bias, and a ramp of the command can
+    mimic a stuck surface), so it is a candidate only where it beats every one-parameter
+    kind so."""
+    if not moves:  # without a moving command stuck, bias and PLOE leave the same residual
+        return "unknown"
+    rss = {k: fits[k][2] for k in ("stuck", "bias", "ploe", "drift")}
+    (a,), _, _ = fits["ploe"]
+    if not MIN_EFFECTIVENESS <= 1.0 + a < 1.0:
+        rss["ploe"] = math.inf  # no loss, or so much that the surface is as good as stuck
+    if not all(rss[k] >= EVIDENCE * rss["drift"] for k in ("stuck", "bias", "ploe")):
+        del rss["drift"]  # two parameters: only where no one-parameter kind comes near
+    best = min(rss, key=rss.get)
+    others = [v for k, v in rss.items() if k != best and not (best == "drift" and k == "bias")]
+    return best if all(v >= EVIDENCE * rss[best] for v in others) else "unknown"

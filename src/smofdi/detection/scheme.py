@@ -16,8 +16,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..design.baselines import kalman, luenberger, unknown_input_observer
-from ..design.smo import SMODesign, design_smo, feasible_alternatives
+from ..design.smo import SMODesign, design_smo, feasible_alternatives, parse_unknown_input
 from ..errors import LMIError
+from ..faults import ActuatorLimits
 from .decision import Alarm, Threshold, calibrate_threshold, command_activity, decide
 from .estimation import FaultEstimate, estimate_fault
 from .isolation import Isolation, isolate
@@ -25,16 +26,28 @@ from .metrics import RunMetrics, run_metrics
 from .residuals import evaluate, injection_vector, moving_mean, whitened
 
 __all__ = ["DetectorSettings", "Diagnosis", "FDIScheme", "ResidualDetector", "build_scheme",
-           "build_detectors", "for_sensors", "DETECTOR_BOUNDS", "FRAME_BOUNDS"]
+           "build_detectors", "for_sensors", "DETECTOR_BOUNDS", "LAYER_GAIN", "fault_bound"]
 
-#: Bounds of eq. (24) for the HSV observers: faults (with the loop's reaction) up to 0.1 rad.
-DETECTOR_BOUNDS = {"tau": 0.1, "kappa": 0.01, "Theta": 0.01, "rho0": 0.01}
-#: For observers run by frames: faults with the loop's reaction up to 0.3 rad (a stuck
-#: surface at 0.006 rad leaves the LQR commanding 0.15 rad on the others). At a frame rate
-#: the boundary layer scales with rho (sigma ~ 2 rho T), so the noise gain rho / sigma is
-#: set by the frame and a larger rho costs nothing; in continuous time it would shorten the
-#: observers' integration step in proportion.
-FRAME_BOUNDS = {**DETECTOR_BOUNDS, "tau": 0.3}
+#: Bounds of eq. (24) for the HSV observers besides ``tau``, which follows from the actuator
+#: limits (:func:`fault_bound`): the uncertainty (the paper's 0.01 sin t), the sliding error
+#: after the transient and the reaching margin.
+DETECTOR_BOUNDS = {"kappa": 0.01, "Theta": 0.01, "rho0": 0.01}
+#: The surfaces' travel when none is given: the winged-cone's 20 deg.
+DEFAULT_POSITION_LIMIT = ActuatorLimits().position
+#: The injection's gain inside the boundary layer of the continuous-time observers,
+#: ``rho / sigma`` [1/s]; at a frame rate the frame sets it (:mod:`smofdi.observers.discrete`).
+LAYER_GAIN = 500.0
+
+
+def fault_bound(unknown_input, position_limit: float, kappa: float) -> float:
+    """``tau >= ||g||`` of eq. (24) from the actuator limits: with the observers driven by the
+    command after the limits, ``u_l``, the unknown input of a faulty surface is
+    ``g_i = f_i - u_l,i`` (stuck, bias) or ``(lambda - 1) u_l,i`` (PLOE), both positions
+    inside the travel ``[-limit, limit]``, so ``|g_i| <= 2 limit``; the uncertainty adds
+    ``kappa`` when it is an unknown input too."""
+    q = len(unknown_input.actuators)
+    return float(np.sqrt(q * (2.0 * position_limit) ** 2
+                         + (kappa ** 2 if unknown_input.uncertainty else 0.0)))
 
 
 @dataclass(frozen=True)
@@ -46,8 +59,17 @@ class DetectorSettings:
     arming_time : alarms are ignored before it (observer start-up transient)
     persistence : the threshold must be exceeded this long
     latch : keep the first alarm only
-    isolation_window, estimation_window : after the alarm
+    isolation_window : after the alarm
+    estimation_window : after the alarm, at most (the window also ends where the fault
+        does, see :func:`fault_window_end`). 2 s: the linear model's reconstruction error
+        grows as the loop winds the faulty surface's command up and the vehicle leaves
+        trim (docs/model.md), and the loop's transient when a fault ends follows no fault
+        model; ``inf`` takes the whole fault window
     activity_window : RMS window of the command for the adaptive threshold
+    clear_time : the fault window ends where the residual has stayed below the threshold
+        this long (the fault has gone; the record's end otherwise)
+    sliding_lost : the injection is saturated, so the sliding motion lost and the
+        reconstruction not valid, where ``||nu|| >= sliding_lost * rho``
     """
 
     evaluation: str = "rms"
@@ -58,6 +80,8 @@ class DetectorSettings:
     isolation_window: float = 0.5
     estimation_window: float = 2.0
     activity_window: float = 0.5
+    sliding_lost: float = 0.9
+    clear_time: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -69,6 +93,10 @@ class Diagnosis:
     isolation : Isolation or None
     estimate : FaultEstimate or None
     without_observer : actuators the isolation bank has no observer for (never isolated)
+    sliding_lost_fraction : of the estimation window, the part in which the isolated
+        observer's injection was saturated (those samples are left out of the estimate)
+    trim_deflection, position_limit : the trim deflections and the travel [rad], to give
+        stuck values as absolute positions and to score absolute stuck and hard-over faults
     """
 
     t: np.ndarray
@@ -78,10 +106,24 @@ class Diagnosis:
     isolation: Isolation | None
     estimate: FaultEstimate | None
     without_observer: tuple[int, ...] = ()
+    sliding_lost_fraction: float | None = None
+    trim_deflection: np.ndarray | None = None
+    position_limit: float = DEFAULT_POSITION_LIMIT
 
     @property
     def detected(self) -> bool:
         return bool(self.alarms)
+
+    def _estimate_dict(self) -> dict:
+        if self.estimate is None:
+            return {}
+        payload = self.estimate.to_dict()
+        stuck = payload["stuck_value"]
+        payload["stuck_position"] = None  # absolute [rad]
+        if stuck is not None and self.trim_deflection is not None:
+            payload["stuck_position"] = stuck + float(
+                self.trim_deflection[self.isolation.actuator - 1])
+        return payload
 
     @property
     def detection_time(self) -> float | None:
@@ -90,8 +132,8 @@ class Diagnosis:
     def metrics(self, faults) -> RunMetrics:
         iso = self.isolation
         return run_metrics(faults, self.detection_time, iso.actuator if iso else None,
-                           iso.candidates if iso and iso.confidence < 0.2 else (),
-                           self.estimate)
+                           iso.candidates if iso else (), self.estimate,
+                           self.trim_deflection, self.position_limit)
 
     def to_dict(self, faults=()) -> dict:
         m = self.metrics(faults)
@@ -101,11 +143,31 @@ class Diagnosis:
             "isolated_actuator": self.isolation.actuator if self.isolation else None,
             "isolation": self.isolation.to_dict() if self.isolation else None,
             "fault_kind": self.estimate.kind if self.estimate else None,
-            "estimate": self.estimate.to_dict() if self.estimate else {},
+            "estimate": self._estimate_dict(),
             "false_alarm": m.false_alarm,
             "alarm": vars(self.alarms[0]) if self.alarms else None,
             "actuators_without_observer": list(self.without_observer),
+            "sliding_lost_fraction": self.sliding_lost_fraction,
         }
+
+
+def fault_window_end(t, residual, threshold, start: float, clear_time: float) -> float:
+    """The end of the fault window that starts with the alarm at ``start``: the first time
+    from which the residual stays below the threshold for ``clear_time`` (the fault is
+    gone), or the end of the record."""
+    below = (residual < threshold) & (t >= start)
+    k = np.flatnonzero(below)
+    if k.size == 0:
+        return float(t[-1])
+    # runs of consecutive samples below the threshold
+    breaks = np.flatnonzero(np.diff(k) > 1)
+    firsts = np.concatenate([[k[0]], k[breaks + 1]])
+    lasts = np.concatenate([k[breaks], [k[-1]]])
+    for first, last in zip(firsts, lasts, strict=True):
+        if t[last] - t[first] >= clear_time or (last == t.size - 1 and first > 0
+                                                 and t[last] - t[first] >= clear_time):
+            return float(t[first])
+    return float(t[-1])
 
 
 #: the sliding motion's decay bound with ideal sensors: the paper's Fig. 2 claim
@@ -220,6 +282,7 @@ class FDIScheme(_Thresholded):
     settings: DetectorSettings = field(default_factory=DetectorSettings)
     threshold: Threshold | None = None
     unavailable: dict[int, str] = field(default_factory=dict)  # actuator -> why no observer
+    position_limit: float = DEFAULT_POSITION_LIMIT  # the surfaces' travel [rad]
 
     @property
     def residual_name(self) -> str:
@@ -236,18 +299,39 @@ class FDIScheme(_Thresholded):
         s = self.settings
         t = result.t
         residual, threshold, alarms = self.alarms(result)
-        isolation = estimate = None
+        isolation = estimate = lost = None
         if alarms and self.bank:
             start = alarms[0].time
             results = {i: result.observers[d.name] for i, d in self.bank.items()}
             isolation = isolate(t, results, self.bank, start, s.isolation_window)
             if isolation.actuator is not None:
                 i = isolation.actuator
-                inside = (t >= start) & (t <= start + s.estimation_window)
-                estimate = estimate_fault(results[i].fault_estimate[inside, 0],
-                                          result.u_c[inside, i - 1])
+                end = min(start + s.estimation_window,
+                          fault_window_end(t, residual, threshold, start, s.clear_time))
+                estimate, lost = self.estimate(result, i, start, end)
         return Diagnosis(t, residual, threshold, alarms, isolation, estimate,
-                         tuple(sorted(self.unavailable)))
+                         tuple(sorted(self.unavailable)), lost, result.u_trim,
+                         self.position_limit)
+
+    def sliding_held(self, result, actuator: int) -> np.ndarray:
+        """(T,) true where the bank observer of ``actuator`` keeps its injection below
+        ``settings.sliding_lost * rho`` (the reconstruction of eq. (9) holds there)."""
+        design = self.bank[actuator]
+        nu = result.observers[design.name].nu
+        return np.linalg.norm(nu, axis=1) < self.settings.sliding_lost * design.rho
+
+    def estimate(self, result, actuator: int, start: float, end: float
+                 ) -> tuple[FaultEstimate, float]:
+        """The fault estimate of ``actuator`` over ``[start, end]`` from its bank observer,
+        without the samples in which the sliding was lost, and the fraction of the window
+        they make."""
+        t = result.t
+        inside = (t >= start) & (t <= end)
+        held = self.sliding_held(result, actuator)
+        use = inside & held
+        lost = float(1.0 - np.count_nonzero(use) / max(np.count_nonzero(inside), 1))
+        g_hat = result.observers[self.bank[actuator].name].fault_estimate[:, 0]
+        return estimate_fault(g_hat[use], result.u_c[use, actuator - 1], t[use]), lost
 
 
 @dataclass(frozen=True)
@@ -282,15 +366,20 @@ def _choose_detector_input(A, B, C, D) -> str:
     return (with_eta or options)[0]
 
 
-def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
+def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = None,
                  settings: DetectorSettings | None = None, detector_input: str | None = None,
                  solver: str | None = None, decay_rate: float | str | None = "auto",
-                 pole_radius: float = 20.0, sensors=None) -> FDIScheme:
+                 pole_radius: float = 20.0, sensors=None,
+                 position_limit: float = DEFAULT_POSITION_LIMIT) -> FDIScheme:
     """The scheme for a linear design model (``A, B, C, D`` attributes).
 
     The detector takes the largest feasible unknown-input set that includes ``eta`` (the
     paper's all-actuator choice fails the conditions on the shipped models); the bank has one
     observer per actuator with ``actuators:i+uncertainty`` (or ``actuators:i``) where feasible.
+    Each observer's ``tau`` of eq. (24) is :func:`fault_bound` of its unknown inputs and the
+    surfaces' ``position_limit`` [rad] (give ``bounds={"tau": ...}`` to override), so that
+    its injection holds the sliding motion for any fault the surfaces can make; its boundary
+    layer is ``sigma = rho / LAYER_GAIN`` (or the ``sigma`` given, in output units).
     ``decay_rate`` bounds the sliding motion's decay from below (``None``: the rule of
     :func:`~smofdi.design.smo.design_smo`). ``"auto"``, the default: with ideal sensors
     :data:`IDEAL_DECAY` = 2 rad/s, which brings an initial error of 0.005 rad in the
@@ -305,25 +394,35 @@ def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
     pole in the disk (20 rad/s). With
     ``sensors`` that run the observers by frames (:class:`smofdi.simulation.Sensors`), every
     SMO is designed for that frame rate (its boundary layer, see
-    :mod:`smofdi.observers.discrete`, and :data:`FRAME_BOUNDS`) and the settings default to
-    :func:`for_sensors`.
+    :mod:`smofdi.observers.discrete`) and the settings default to :func:`for_sensors`.
     """
     A, B, C, D = linear.A, linear.B, linear.C, linear.D
     if decay_rate == "auto":
         decay_rate = NOISY_DECAY if _noisy(sensors) else IDEAL_DECAY
+    if not (np.isfinite(position_limit) and position_limit > 0):
+        raise ValueError(f"position_limit must be a positive angle in rad, got {position_limit}")
     rate = sensors.frame_rate if sensors is not None and sensors.discrete else None
-    bounds = {**(DETECTOR_BOUNDS if rate is None else FRAME_BOUNDS), **(bounds or {})}
-    spec = detector_input or _choose_detector_input(A, B, C, D)
-    options = {"sigma": sigma, "bounds": bounds, "solver": solver, "decay_rate": decay_rate,
-               "pole_radius": pole_radius, "frame_rate": rate}
-    detector = design_smo(A, B, C, D, unknown_input=spec, name="smo", **options)
+    given = {**DETECTOR_BOUNDS, **(bounds or {})}
+    options = {"solver": solver, "decay_rate": decay_rate, "pole_radius": pole_radius,
+               "frame_rate": rate}
+    if sigma is None:
+        options["layer_gain"] = LAYER_GAIN
+    else:
+        options["sigma"] = sigma
+
+    def design(spec: str, name: str) -> SMODesign:
+        choice = parse_unknown_input(spec, B.shape[1])
+        tau = fault_bound(choice, position_limit, given["kappa"])
+        return design_smo(A, B, C, D, unknown_input=choice.spec(), name=name,
+                          bounds={"tau": tau, **given}, **options)
+
+    detector = design(detector_input or _choose_detector_input(A, B, C, D), "smo")
     bank, unavailable = {}, {}
     for i in range(1, B.shape[1] + 1):
         reasons = []
         for candidate in (f"actuators:{i}+uncertainty", f"actuators:{i}"):
             try:
-                bank[i] = design_smo(A, B, C, D, unknown_input=candidate, name=f"smo_{i}",
-                                     **options)
+                bank[i] = design(candidate, f"smo_{i}")
                 break
             except (ValueError, LMIError) as exc:  # recorded: the actuator is not isolable
                 reasons.append(f"{candidate}: {' '.join(str(exc).split())}")
@@ -332,11 +431,12 @@ def build_scheme(linear, *, sigma: float = 1e-3, bounds: dict | None = None,
     if unavailable:
         warnings.warn(f"no isolation observer for actuator(s) {sorted(unavailable)}: "
                       f"{unavailable}", stacklevel=2)
-    return FDIScheme(detector, bank, settings or for_sensors(sensors), unavailable=unavailable)
+    return FDIScheme(detector, bank, settings or for_sensors(sensors), unavailable=unavailable,
+                     position_limit=float(position_limit))
 
 
-def build_detectors(linear, sigma: float = 1e-3, baselines: dict | None = None,
-                    sensors=None) -> dict:
+def build_detectors(linear, sigma: float | None = None, baselines: dict | None = None,
+                    sensors=None, position_limit: float = DEFAULT_POSITION_LIMIT) -> dict:
     """``{name: detector}`` for the linear design model ``linear``: the SMO scheme and the
     three baselines of :mod:`smofdi.design.baselines` (override any of the baselines by
     passing ``baselines={"luenberger": observer, ...}``). With noisy ``sensors`` the Kalman
@@ -344,7 +444,7 @@ def build_detectors(linear, sigma: float = 1e-3, baselines: dict | None = None,
     intensity ``std^2 T`` of continuous white noise) and every detector evaluates its
     residual as :func:`for_sensors` says."""
     lin = linear
-    scheme = build_scheme(lin, sigma=sigma, sensors=sensors)
+    scheme = build_scheme(lin, sigma=sigma, sensors=sensors, position_limit=position_limit)
     measurement = 1e-6
     if _noisy(sensors):
         std = np.broadcast_to(np.asarray(sensors.noise_std, float), (lin.C.shape[0],))

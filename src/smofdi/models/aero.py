@@ -295,13 +295,19 @@ class AeroSet:
     origin: str
     data: dict[str, Any] = field(repr=False)
 
-    def table(self, velocity: float, reference_length: float) -> PolynomialTable:
-        """Compile the set into monomials in rad (and rad/s for rates)."""
+    def table(self, velocity: float, reference_length: float, tails=None) -> PolynomialTable:
+        """Compile the set into monomials in rad (and rad/s for rates).
+
+        ``tails`` (a :class:`smofdi.models.vehicle.Tails`, default the single fin) maps the
+        winged-cone's single rudder onto delta_3 and delta_4. A ``paper`` set gives each
+        rudder its own terms (``Cxd3``, ``Cmx_d4``, ...), which already hold whatever fins
+        carry them, so it takes no tail geometry.
+        """
         terms: dict[tuple[int, tuple[tuple[int, int], ...]], float] = {}
         if self.format == "paper":
             _compile_paper(self.data, terms)
         else:
-            _compile_winged_cone(self.data, terms, velocity, reference_length)
+            _compile_winged_cone(self.data, terms, velocity, reference_length, tails)
         return PolynomialTable.from_terms(terms)
 
     def check_range(self, mach: float) -> None:
@@ -375,7 +381,8 @@ def _component(data, name: str, surface: str | None, fa: float, fd: float):
     return result
 
 
-def _compile_winged_cone(data, terms, velocity: float, reference_length: float) -> None:
+def _compile_winged_cone(data, terms, velocity: float, reference_length: float,
+                         tails=None) -> None:
     units = data["units"]
     fa, fd, fb = (_unit_factor(units, k) for k in ("alpha", "deflection", "beta"))
     mapping = data["mapping"]
@@ -395,12 +402,29 @@ def _compile_winged_cone(data, terms, velocity: float, reference_length: float) 
                 coef = coef * factor
             _add(terms, channel, scale * coef, monomial)
 
+    canted = tails is not None and tails.configuration == "canted-twin"
+    cos_cant = math.cos(tails.cant) if canted else 1.0
+    sin_cant = math.sin(tails.cant) if canted else 0.0
+
     def surfaces(channel, scale, elevon, rudder, antisymmetric):
         put(channel, scale, elevon, "d1")
         put(channel, -scale if antisymmetric else scale, elevon, "d2")
-        if rudder is not None:
-            put(channel, 0.5 * scale, rudder, "d3")
-            put(channel, 0.5 * scale, rudder, "d4")
+        if rudder is not None:  # each fin carries half of the single rudder's data
+            side = cos_cant if canted and channel in ("Cz", "my") else 1.0
+            put(channel, 0.5 * scale * side, rudder, "d3")
+            put(channel, 0.5 * scale * side, rudder, "d4")
+
+    def canted_fins():
+        """The fins' normal force N_i = q S CY_r(delta_i) / 2 acts along the fin normal
+        ``(0, -s_i sin G, cos G)`` (s = +1 right, -1 left; G the cant) at the centre of
+        pressure the single fin's data place at ``x_f`` aft and ``d`` up the fin: its
+        vertical part adds lift ``-s_i sin G N_i`` and, at ``x_f``, the pitch
+        ``s_i sin G My_i`` (``x_f N = -My`` of the vertical fin); its arm about the x axis
+        grows by ``root_station sin G`` (docs/model.md)."""
+        for surface, s in (("d3", 1.0), ("d4", -1.0)):
+            put("Cy", -0.5 * s * sin_cant, "CY_r", surface)
+            put("mx", 0.5 * sin_cant * tails.root_station / reference_length, "CY_r", surface)
+            put("mz", -0.5 * s * sin_cant * lateral, "Cn_r", surface)
 
     # Cx = CD, Cy = CL (paper y is up), Cz = CY (paper z is right)
     put("Cx", 1.0, "CDa")
@@ -418,6 +442,8 @@ def _compile_winged_cone(data, terms, velocity: float, reference_length: float) 
     # mz = (c/L) Cm
     put("mz", longitudinal, "Cma")
     surfaces("mz", longitudinal, "Cm_e", "Cm_r", False)
+    if canted:
+        canted_fins()
     if damping:
         put("mx", lateral, "Clp", extra=("wx", p_hat))
         put("mx", lateral, "Clr", extra=("wy", r_hat))

@@ -224,7 +224,7 @@ class HSVModel:
         gravity = vehicle.mass * vehicle.g0 * (vehicle.r0 / (vehicle.r0 + altitude)) ** 2  # eq. (2)
         condition = FlightCondition(mach, altitude, float(velocity), air.density, q, gravity,
                                     atmosphere)
-        table = aero.table(velocity, vehicle.L)
+        table = aero.table(velocity, vehicle.L, vehicle.tails)
         params = np.zeros(N_PARAMS)
         params[P_MASS] = vehicle.mass
         params[P_JXX], params[P_JYY], params[P_JZZ] = vehicle.Jxx, vehicle.Jyy, vehicle.Jzz
@@ -266,7 +266,8 @@ class HSVModel:
         dispersed plant); the compiled coefficient tables are reused."""
         from dataclasses import replace
 
-        if (vehicle.S, vehicle.L) != (self.vehicle.S, self.vehicle.L):
+        if (vehicle.S, vehicle.L, vehicle.tails) != (self.vehicle.S, self.vehicle.L,
+                                                      self.vehicle.tails):
             return HSVModel.build(vehicle, self.aero, mach=self.condition.mach,
                                   altitude=self.condition.altitude,
                                   atmosphere=self.condition.atmosphere,

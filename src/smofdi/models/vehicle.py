@@ -8,7 +8,26 @@ from pathlib import Path
 from ..datafiles import check_keys, read_toml, require_number
 from ..errors import ConfigError
 
-__all__ = ["Vehicle", "load_vehicle"]
+__all__ = ["Vehicle", "Tails", "load_vehicle", "TAIL_CONFIGURATIONS"]
+
+#: ``single``: the winged-cone's one vertical rudder split into two identical halves
+#: (delta_3, delta_4 have the same effect); ``canted-twin``: two rudders on fins canted
+#: outward by ``cant`` (each fin's force has a side and a vertical part, see docs/model.md).
+TAIL_CONFIGURATIONS = ("single", "canted-twin")
+
+
+@dataclass(frozen=True)
+class Tails:
+    """The vertical tails that carry the rudders delta_3 (right) and delta_4 (left).
+
+    configuration : one of :data:`TAIL_CONFIGURATIONS`
+    cant : float  [rad], outward cant of each fin from the vertical (``canted-twin``)
+    root_station : float  [m], lateral distance of each fin's root from the centreline
+    """
+
+    configuration: str = "single"
+    cant: float = 0.0
+    root_station: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -26,6 +45,7 @@ class Vehicle:
     atmosphere : str  ``"ussa76"`` or ``"exponential"``
     g0, r0 : float  gravity at sea level [m/s^2] and Earth radius [m] of G = m g0 (r0/(r0+H))^2
     position_limit, rate_limit : float  actuator limits [rad], [rad/s]
+    tails : Tails  the rudders' fins
     """
 
     name: str
@@ -42,6 +62,7 @@ class Vehicle:
     r0: float
     position_limit: float
     rate_limit: float
+    tails: Tails = Tails()
     origin: str = ""
 
 
@@ -69,13 +90,40 @@ def _inertia(table: dict, mass: float, where: str) -> dict[str, float]:
     raise ConfigError(f"{where}: missing key 'inertia' (or 'inertia_fit') in [vehicle]")
 
 
+def _tails(table: dict, where: str) -> Tails:
+    import math
+
+    check_keys(table, f"{where} [tails]", {"configuration"}, {"cant_deg", "root_station"})
+    configuration = table["configuration"]
+    if configuration not in TAIL_CONFIGURATIONS:
+        raise ConfigError(f"{where} [tails] configuration: expected one of "
+                          f"{list(TAIL_CONFIGURATIONS)}, got {configuration!r}")
+    if configuration == "single":
+        if set(table) - {"configuration"}:
+            raise ConfigError(f"{where} [tails]: a 'single' fin takes no cant_deg or "
+                              f"root_station; use configuration = 'canted-twin'")
+        return Tails()
+    for key in ("cant_deg", "root_station"):
+        if key not in table:
+            raise ConfigError(f"{where} [tails]: a 'canted-twin' configuration needs {key!r}")
+    cant = require_number(table["cant_deg"], f"{where} [tails] cant_deg")
+    if not 0.0 < cant < 90.0:
+        raise ConfigError(f"{where} [tails] cant_deg: expected an angle in (0, 90) degrees "
+                          f"(0 is two vertical fins with identical effects), got {cant}")
+    station = require_number(table["root_station"], f"{where} [tails] root_station")
+    if station < 0:
+        raise ConfigError(f"{where} [tails] root_station: expected a distance >= 0 m, "
+                          f"got {station}")
+    return Tails(configuration, math.radians(cant), float(station))
+
+
 def load_vehicle(name_or_path: str | Path = "winged-cone") -> Vehicle:
     """Load a vehicle file: a shipped name (``"winged-cone"``) or a path to a TOML file."""
     import math
 
     data, origin = read_toml(name_or_path, "vehicles")
     check_keys(data, origin, {"name", "source", "vehicle", "cruise", "environment"},
-               {"description", "actuators"})
+               {"description", "actuators", "tails"})
     vehicle = data["vehicle"]
     check_keys(vehicle, f"{origin} [vehicle]", {"mass", "S", "L"}, {"inertia", "inertia_fit"})
     mass = require_number(vehicle["mass"], f"{origin} [vehicle] mass", positive=True)
@@ -106,6 +154,7 @@ def load_vehicle(name_or_path: str | Path = "winged-cone") -> Vehicle:
             actuators.get("position_limit_deg", 20.0), "position_limit_deg", positive=True)),
         rate_limit=math.radians(require_number(
             actuators.get("rate_limit_deg_s", 200.0), "rate_limit_deg_s", positive=True)),
+        tails=_tails(data.get("tails", {"configuration": "single"}), origin),
         origin=origin,
         **inertia,
     )

@@ -175,7 +175,7 @@ def run_study(duration: float = 20.0, calibration_runs: int = 40, seed: int = 20
     own = ModelStudy("own", "nonlinear HSV, winged-cone coefficients, design recomputed")
     own.loop, own.linear, own.lqr = loop, loop.linear, loop.lqr
     tick(f"own model: trimmed (residual {loop.trim.residual:.1e}), linearised, LQR designed")
-    detectors = build_detectors(loop.linear)
+    detectors = build_detectors(loop.linear, position_limit=loop.position_limit)
     scheme = detectors.pop("smo")
     _calibrate(own, scheme, lambda s, extra: loop.simulator(observers=s.observers() + extra),
                calibration_runs, duration, dt, seed, maneuvers, baselines=detectors)
@@ -187,7 +187,8 @@ def run_study(duration: float = 20.0, calibration_runs: int = 40, seed: int = 20
                        "(2e-4 rad/s on the rates, 1e-3 rad on alpha) sampled at 100 Hz, "
                        "discrete-time observers", sensors=PAPER_SENSORS)
     noisy.loop, noisy.linear, noisy.lqr = loop, loop.linear, loop.lqr
-    detectors = build_detectors(loop.linear, sensors=PAPER_SENSORS)
+    detectors = build_detectors(loop.linear, sensors=PAPER_SENSORS,
+                                position_limit=loop.position_limit)
     scheme = detectors.pop("smo")
     _calibrate(noisy, scheme, lambda s, extra: loop.simulator(observers=s.observers() + extra),
                calibration_runs, duration, dt, seed + 100, maneuvers, baselines=detectors)

@@ -15,6 +15,8 @@ and the closed loop, all signals deviations from the operating point ``(x_op, u_
     u_c &= -K (x - x_{op} - x_{ref}(t)) + u_{ext}(t) \\\\
     u &= \\operatorname{sat}(u_{op} + \\lambda(t) \\, a + f(t) + g(t)) - u_{op}
         \\quad \\text{(eq. (5); } a = u_c \\text{ or the actuator position)} \\\\
+    u_l &= \\operatorname{sat}(u_{op} + a) - u_{op}
+        \\quad \\text{(the limited command: the observers' input, recorded as } u_c) \\\\
     \\dot x &= f_{plant}(x, u_{op} + u) + D \\eta(t), \\qquad y = C (x - x_{op}) + v_k
 """
 
@@ -200,6 +202,15 @@ def observers_rhs(s, offset, uc, y, bank, ws, ds, signals, derivative, record
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _clip(value, limit):  # pragma: no cover
+    if value > limit:
+        return limit
+    if value < -limit:
+        return -limit
+    return value
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank, frames, ws,
                     ds, signals, mode):  # pragma: no cover
     """The closed-loop derivative ``ds`` and the signals of one sample.
@@ -249,12 +260,11 @@ def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank
         value = u_op[i] + lam[i] * position + f[i]  # eq. (5)
         if has_exo:
             value += exo[m + i]  # additive fault g of eq. (9)
-        if value > limit:
-            value = limit
-        elif value < -limit:
-            value = -limit
-        u_abs[i] = value
-        signals.u[i] = value - u_op[i]
+        u_abs[i] = _clip(value, limit)
+        signals.u[i] = u_abs[i] - u_op[i]
+        # what a healthy surface does: the command after the actuator's limits (the
+        # observers' input, so that a healthy saturated surface is not a fault)
+        uc[i] = _clip(u_op[i] + position, limit) - u_op[i]
         signals.uc[i] = uc[i]
     derivative = mode != SIGNALS
     if derivative:
@@ -284,11 +294,12 @@ def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def frame_update(j, t, s, exo, loop, scenario, frames, ws, signals):  # pragma: no cover
+def frame_update(j, t, s, exo, loop, scenario, actuators, frames, ws, signals):  # pragma: no cover
     """Frame ``j`` of the flight computer at time ``t`` (plant state ``s``): sample the
     sensors (bias, noise, quantisation, delay), advance every discrete-time observer to this
     frame, evaluate their output errors and injections (eq. (11)), and compute the command
-    held over the next frame, ``u_c = -K (x~ - x_ref) + u_ext``.
+    held over the next frame, ``u_c = -K (x~ - x_ref) + u_ext``; the observers see it after
+    the surfaces' position limit (what a healthy surface does over the frame).
 
     The observers' update is the exact discretisation of ``z' = F z + Bu u_c + Ky y + Gn nu``
     over the frame with ``u_c`` and ``nu`` held and ``y`` linear between the two frames'
@@ -339,18 +350,19 @@ def frame_update(j, t, s, exo, loop, scenario, frames, ws, signals):  # pragma: 
             offset += nz
         for i in range(offset):
             z[i] = znew[i]
-    observers_rhs(frames.z, 0, frames.hold, y, bank, ws, frames.znew, signals, False, True)
+    observers_rhs(frames.z, 0, frames.u_prev, y, bank, ws, frames.znew, signals, False, True)
     for o in range(bank.nz.shape[0]):
         for r in range(p):
             frames.nu[o, r] = signals.nu[o, r]
     reference_state(t, scenario.reference, xref)
     has_exo = exo.shape[0] > 0
+    limit = actuators.saturation
     for i in range(m):
         acc = exo[i] if has_exo else 0.0
         for k in range(n):
             acc -= K[i, k] * (xt[k] - xref[k])
         frames.hold[i] = acc
-        frames.u_prev[i] = acc
+        frames.u_prev[i] = _clip(u_op[i] + acc, limit) - u_op[i]  # the observers' input
     for r in range(p):
         frames.y_prev[r] = y[r]
 
@@ -577,7 +589,7 @@ def _frame(j, t, s, n, plant, loop, scenario, actuators, frames, ws, buffers, ou
     ex = scenario.exogenous
     exo = ex.sample[j] if ex.sample.shape[0] > 0 else ws.no_input
     signals = buffers.signals
-    frame_update(j, t, s, exo, loop, scenario, frames, ws, signals)
+    frame_update(j, t, s, exo, loop, scenario, actuators, frames, ws, signals)
     if not frames.record[j]:
         return recorded
     # the applied input and the held command at this time (no observers in the loop)

@@ -433,7 +433,8 @@ class ClosedLoopRunner(BatchRunner):
             status, message = Status.COMPLETED, ""
         return SimulationResult(t, out.x[r], self.packed.loop.x_op, out.y[r], out.uc[r],
                                 out.u[r], active, observers, status, message, float(t_end),
-                                scenario, self.packed.state_names, self.packed.input_names)
+                                scenario, self.packed.state_names, self.packed.input_names,
+                                self.packed.loop.u_op)
 
     def failed(self, scenario: Scenario, exc: BaseException) -> SimulationResult:
         pk = self.packed

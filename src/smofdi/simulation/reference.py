@@ -71,8 +71,9 @@ class ReferenceLoop:
         return xref
 
     def signals(self, t: float, tm: float, s: np.ndarray):
-        """``(u_c, u (absolute), y)`` at ``t`` (eq. (5) with the saturation, noise held per
-        step)."""
+        """``(u_l, u (absolute), y, u_c)`` at ``t`` (eq. (5) with the saturation, noise held
+        per step): ``u_l`` the command after the position limit (the observers' input),
+        ``u_c`` the feedback's."""
         pk, act = self.packed, self.packed.actuators
         loop = pk.loop
         xt = s[:pk.n] - loop.x_op
@@ -84,16 +85,17 @@ class ReferenceLoop:
                 i = fault.actuator - 1
                 lam[i], f[i] = fault.apply(lam[i], f[i], t, loop.u_op[i], act.position)
         u_abs = np.clip(loop.u_op + lam * position + f, -act.saturation, act.saturation)
+        u_l = np.clip(loop.u_op + position, -act.saturation, act.saturation) - loop.u_op
         y = loop.C @ xt
         if self.noise.shape[0]:
             k = min(np.searchsorted(self.grid, tm, side="right") - 1, self.noise.shape[0] - 1)
             y = y + self.noise[k]
-        return uc, u_abs, y
+        return u_l, u_abs, y, uc
 
     def rhs(self, t: float, s: np.ndarray, tm: float) -> np.ndarray:
         pk, act = self.packed, self.packed.actuators
         unc = self.scenario.uncertainty
-        uc, u_abs, y = self.signals(t, tm, s)
+        u_l, u_abs, y, uc = self.signals(t, tm, s)
         eta = np.array(unc.amplitude) * np.sin(np.array(unc.frequency) * t + np.array(unc.phase))
         parts = [self.runner.dynamics(t, s[:pk.n], u_abs) + pk.loop.D @ eta]
         if self.n_act:
@@ -101,7 +103,7 @@ class ReferenceLoop:
             parts.append(np.clip((uc - a) / act.time_constant, -act.rate, act.rate))
         offset = pk.n + self.n_act
         for form in pk.forms:
-            parts.append(observer_derivative(form, s[offset:offset + form.nz], uc, y))
+            parts.append(observer_derivative(form, s[offset:offset + form.nz], u_l, y))
             offset += form.nz
         return np.concatenate(parts)
 

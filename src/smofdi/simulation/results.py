@@ -49,7 +49,8 @@ class SimulationResult:
     x_trim : (n,)  the operating point (trim state; zeros for a plant in deviations);
         ``x - x_trim`` is the deviation the observers estimate
     y : (T, p)  measurement (deviation, with noise)
-    u_c : (T, m)  LQR command (deviation)
+    u_c : (T, m)  command after the actuator limits (deviation): what a healthy surface
+        does, and the observers' input
     u : (T, m)  applied input (deviation, after faults and limits), eq. (5)
     fault_active : (T, F) bool  one column per fault of the scenario
     observers : dict name -> ObserverResult
@@ -58,6 +59,7 @@ class SimulationResult:
     t_end : float  time the run reached (where it diverged, for ``diverged``)
     scenario : the Scenario that was run
     state_names, input_names : names of the plant's states and inputs
+    u_trim : (m,) or None  the operating point's inputs (trim deflections, absolute)
     """
 
     t: np.ndarray
@@ -74,6 +76,7 @@ class SimulationResult:
     scenario: object = field(default=None, repr=False)
     state_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
+    u_trim: np.ndarray | None = None
 
     @property
     def x_deviation(self) -> np.ndarray:

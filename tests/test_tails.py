@@ -1,0 +1,135 @@
+"""Four distinguishable rudders (canted twin fins), the limited command, tau from the limits
+and the flag of a lost sliding motion (issue: four actuators, large faults)."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from smofdi.design.conditions import rank
+from smofdi.detection.scheme import build_scheme, fault_bound
+from smofdi.design.smo import parse_unknown_input
+from smofdi.errors import ConfigError
+from smofdi.faults import Stuck
+from smofdi.models import HSVModel, load_vehicle
+from smofdi.models.vehicle import Tails
+from smofdi.simulation import Scenario
+from smofdi.simulation.scenario import Uncertainty
+
+QUIET = Uncertainty(amplitude=(0.0,))
+
+STATE = np.array([0.01, -0.02, 0.015, math.radians(3.0), 0.01, 0.0])
+INPUT = np.radians([-2.9, -2.9, 1.5, -0.7])
+
+
+def _derivatives(model, state=STATE, inputs=INPUT):
+    """d[Cx, Cy, Cz, mx, my, mz] / d(delta_3, delta_4) by complex step (6, 2)."""
+    out = np.zeros((6, 2))
+    for k, j in enumerate((2, 3)):
+        u = inputs.astype(complex)
+        u[j] += 1e-30j
+        out[:, k] = model.table.evaluate(model.variables(state, u)).imag / 1e-30
+    return out
+
+
+def test_the_canted_fins_are_the_single_fin_rotated_by_hand():
+    """Each coefficient's derivative with respect to a rudder, on the canted-fin vehicle,
+    against the hand computation from the single fin's: the side force and yaw scaled by
+    cos G, lift -s sin G times the side force, pitch the single fin's plus s sin G times its
+    yaw, roll plus (z_r / L) sin G times the side force (docs/model.md); s = +1 right
+    (delta_3), -1 left (delta_4). At a state off trim, so the alpha terms count."""
+    canted = HSVModel.build("winged-cone")
+    single = HSVModel.build("winged-cone-single-fin")
+    tails = canted.vehicle.tails
+    assert tails.configuration == "canted-twin" and tails.cant == pytest.approx(math.radians(20))
+    G, zr, L = tails.cant, tails.root_station, canted.vehicle.L
+    d_canted, d_single = _derivatives(canted), _derivatives(single)
+    Cx, Cy, Cz, mx, my, mz = range(6)
+    for k, s in ((0, 1.0), (1, -1.0)):
+        one = d_single[:, k]
+        hand = np.array([one[Cx], -s * math.sin(G) * one[Cz], math.cos(G) * one[Cz],
+                         one[mx] + zr / L * math.sin(G) * one[Cz], math.cos(G) * one[my],
+                         one[mz] + s * math.sin(G) * one[my]])
+        np.testing.assert_allclose(d_canted[:, k], hand, rtol=1e-12, atol=1e-15)
+    assert abs(d_canted[Cz, 0]) > 1e-3  # the side force is there to rotate
+
+
+def test_b_has_rank_4_with_canted_fins_and_3_with_the_single_fin():
+    canted = HSVModel.build("winged-cone").linearize()
+    single = HSVModel.build("winged-cone-single-fin").linearize()
+    assert rank(canted.B) == 4 and rank(canted.C @ canted.B) == 4  # Assumption 1
+    assert rank(single.B) == 3
+    np.testing.assert_allclose(single.B[:, 2], single.B[:, 3], rtol=1e-9, atol=1e-12)
+    # the canted rudders differ in pitch, in opposite directions
+    pitch = canted.B[2, 2:]
+    assert pitch[0] == pytest.approx(-pitch[1], rel=1e-6) and abs(pitch[0]) > 0.05
+
+
+def test_a_vehicle_file_with_a_bad_tail_is_refused(tmp_path):
+    text = (load_vehicle("winged-cone").origin)
+    source = open(text).read()
+    bad = source.replace("cant_deg = 20.0", "cant_deg = 95.0")
+    path = tmp_path / "bad.toml"
+    path.write_text(bad)
+    with pytest.raises(ConfigError, match=r"cant_deg: expected an angle in \(0, 90\)"):
+        load_vehicle(path)
+    path.write_text(source.replace('configuration = "canted-twin"', 'configuration = "twin"'))
+    with pytest.raises(ConfigError, match="configuration: expected one of"):
+        load_vehicle(path)
+
+
+def test_tau_follows_from_the_travel():
+    limit = math.radians(20.0)
+    one = parse_unknown_input("actuators:1+uncertainty", 4)
+    two = parse_unknown_input("actuators:1,2", 4)
+    assert fault_bound(one, limit, 0.01) == pytest.approx(math.hypot(2 * limit, 0.01))
+    assert fault_bound(two, limit, 0.01) == pytest.approx(2 * limit * math.sqrt(2))
+
+
+@pytest.fixture(scope="module")
+def schemes(loop):
+    tight = build_scheme(loop.linear, bounds={"tau": 0.01}, sigma=1e-3,
+                         position_limit=loop.position_limit)
+    limits = build_scheme(loop.linear, position_limit=loop.position_limit)
+    return tight, limits
+
+
+def test_the_observers_see_the_command_after_the_limits(loop, schemes):
+    """A fault-free run that drives the flaps to their stop: the recorded (limited) command
+    is what the healthy surfaces do. Fed the feedback's command, the flap observer would
+    reconstruct the excess over the travel as a fault (``g_hat ~ -excess``); fed the limited
+    one it does not."""
+    _, scheme = schemes
+    sim = loop.simulator(observers=scheme.observers())
+    x0 = (0.0, 0.0, 0.3, 0.0, 0.0, 0.0)  # a 0.3 rad/s pitch rate: the flaps saturate
+    result = sim.run(Scenario(duration=3.0, dt=0.004, initial_state=x0, uncertainty=QUIET))
+    absolute = result.u_c + result.u_trim
+    assert np.max(np.abs(absolute)) == pytest.approx(loop.position_limit, abs=1e-12)
+    np.testing.assert_allclose(result.u_c, result.u, atol=1e-15)
+    feedback = -result.x_deviation @ loop.lqr.K.T
+    excess = feedback[:, 0] - result.u_c[:, 0]
+    saturated = np.abs(excess) > 1e-9
+    assert np.count_nonzero(saturated) > 20 and np.max(np.abs(excess)) > 0.2
+    g_hat = result.observers["smo_1"].fault_estimate[saturated, 0]
+    assert np.mean(np.abs(g_hat)) < 0.5 * np.mean(np.abs(excess[saturated]))
+
+
+def test_a_saturated_injection_is_flagged_and_left_out(loop, schemes):
+    """A stuck flap at 0.05 rad: with tau = 0.01 the matched observer's injection saturates
+    for most of the window, and the diagnosis says so; with tau from the travel it does not."""
+    tight, limits = schemes
+    fault = Stuck(1, 3.0, math.inf, value=0.05)
+    for scheme, low, high in ((tight, 0.5, 1.0), (limits, 0.0, 0.0)):
+        sim = loop.simulator(observers=scheme.observers())
+        result = sim.run(Scenario(duration=6.0, dt=0.004, faults=(fault,),
+                                  uncertainty=QUIET))
+        calibrated = scheme.calibrate([sim.run(Scenario(duration=3.0, dt=0.004,
+                                                        uncertainty=QUIET))])
+        d = calibrated.diagnose(result)
+        assert d.detected and d.isolation.actuator == 1
+        assert low <= d.sliding_lost_fraction <= high
+        assert d.to_dict()["sliding_lost_fraction"] == d.sliding_lost_fraction
+        held = calibrated.sliding_held(result, 1)
+        nu = np.linalg.norm(result.observers["smo_1"].nu, axis=1)
+        np.testing.assert_array_equal(held, nu < 0.9 * scheme.bank[1].rho)
