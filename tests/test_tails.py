@@ -2,18 +2,16 @@
 and the flag of a lost sliding motion (issue: four actuators, large faults)."""
 
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from smofdi.design.conditions import rank
-from smofdi.detection.scheme import build_scheme, fault_bound
 from smofdi.design.smo import parse_unknown_input
+from smofdi.detection.scheme import build_scheme, fault_bound
 from smofdi.errors import ConfigError
 from smofdi.faults import Stuck
 from smofdi.models import HSVModel, load_vehicle
-from smofdi.models.vehicle import Tails
 from smofdi.simulation import Scenario
 from smofdi.simulation.scenario import Uncertainty
 

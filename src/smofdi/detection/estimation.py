@@ -17,8 +17,9 @@ ploe       ``(lambda - 1) u_l``, ``0 < lambda < 1``  ``lambda u_l``
 
 The kind is the model with the smallest residual when every other model leaves at least
 :data:`EVIDENCE` times more (drift, with two parameters, must leave ``EVIDENCE`` times
-less than every one-parameter kind; PLOE needs ``MIN_EFFECTIVENESS <= lambda_hat < 1``); otherwise the data do not tell the kinds apart (a command
-that hardly moves makes stuck, bias and PLOE alike) and the kind is ``unknown``. Standard
+less than every one-parameter kind; PLOE needs ``MIN_EFFECTIVENESS <= lambda_hat < 1``);
+otherwise the data do not tell the kinds apart (a command that hardly moves makes stuck,
+bias and PLOE alike) and the kind is ``unknown``. Standard
 errors account for the serial correlation of the residuals (an AR(1) effective sample size),
 so they are not the over-confident ones of independent samples.
 """
