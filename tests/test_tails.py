@@ -131,3 +131,67 @@ def test_a_saturated_injection_is_flagged_and_left_out(loop, schemes):
         held = calibrated.sliding_held(result, 1)
         nu = np.linalg.norm(result.observers["smo_1"].nu, axis=1)
         np.testing.assert_array_equal(held, nu < 0.9 * scheme.bank[1].rho)
+
+
+@pytest.fixture(scope="module")
+def two_fault_scheme(loop):
+    scheme = build_scheme(loop.linear, position_limit=loop.position_limit,
+                          multiple_faults=True)
+    sim = loop.simulator(observers=scheme.observers())
+    rng = np.random.default_rng(21)
+    from smofdi.detection.calibration import random_initial_state
+
+    calibration = [sim.run(Scenario(duration=9.0, dt=0.01, initial_state=random_initial_state(rng)))
+                   for _ in range(6)]
+    return scheme.calibrate(calibration), sim
+
+
+def test_the_bank_holds_every_pair_hypothesis(two_fault_scheme):
+    """Three unknown inputs (two actuators and eta) for four outputs: every pair meets the
+    matching condition, and none has an unstable invariant zero on the shipped model."""
+    scheme, _ = two_fault_scheme
+    assert sorted(scheme.pairs) == [(1, 2), (1, 3), (1, 4), (2, 3), (2, 4), (3, 4)]
+    for (i, j), design in scheme.pairs.items():
+        assert design.unknown_input.spec() == f"actuators:{i},{j}+uncertainty"
+        assert np.all(design.invariant_zeros.real < 0)
+
+
+def test_two_faults_on_two_actuators_are_both_isolated_and_estimated(two_fault_scheme):
+    scheme, sim = two_fault_scheme
+    faults = (Stuck(4, 5.0, math.inf, value=0.006), Stuck(1, 7.0, math.inf, value=-0.006))
+    d = scheme.diagnose(sim.run(Scenario(duration=9.0, dt=0.01, faults=faults)))
+    assert d.isolated_actuators == (4, 1)
+    assert 7.0 <= d.second.alarm.time <= 7.1
+    for fault in faults:
+        estimate = d.estimates[fault.actuator]
+        assert estimate.kind == "stuck"
+        assert estimate.offset == pytest.approx(fault.value, rel=0.1)
+    m = d.metrics(faults)
+    assert m.correct_isolation and m.detected
+    payload = d.to_dict(faults)
+    assert payload["isolated_actuators"] == [4, 1]
+    assert set(payload["estimates"]) == {"4", "1"}
+    # the first fault alone: no second fault is reported, and isolating one of two is wrong
+    alone = scheme.diagnose(sim.run(Scenario(duration=9.0, dt=0.01, faults=faults[:1])))
+    assert alone.isolated_actuators == (4,) and alone.second is None
+    assert alone.metrics(faults).correct_isolation is False
+
+
+def test_a_campaign_can_draw_a_second_fault():
+    from smofdi.campaigns.config import campaign_from_dict
+    from smofdi.campaigns.draws import draw_run, scenario_for
+
+    table = {"campaign": {"name": "t", "seed": 3, "runs": 10, "duration": 12.0},
+             "detector": {"multiple_faults": True},
+             "faults": {"kinds": ["stuck"], "actuators": [1, 3], "stuck_values": [0.006],
+                        "onset": [5.0], "second_fault_gap": 2.0, "fault_free_fraction": 0.0}}
+    config = campaign_from_dict(table)
+    assert config.multiple_faults and config.second_fault_gap == 2.0
+    for run in range(5):
+        spec = draw_run(config, run)
+        assert {spec["actuator"], spec["actuator2"]} == {1, 3} and spec["onset2"] == 7.0
+        faults = scenario_for(config, spec).faults
+        assert [f.start for f in faults] == [5.0, 7.0] and all(f.end == 12.0 for f in faults)
+    table["faults"]["second_fault_gap"] = 8.0
+    with pytest.raises(ConfigError, match="must start before the end of the run"):
+        campaign_from_dict(table)

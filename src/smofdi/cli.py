@@ -268,7 +268,8 @@ def _paper(args: argparse.Namespace) -> int:
 def _add_campaign_source(parser: argparse.ArgumentParser) -> None:
     """FILE | --example NAME, --out, --runs, --workers: shared by campaign and compare."""
     parser.add_argument("file", nargs="?", help="campaign TOML file")
-    parser.add_argument("--example", help="a shipped campaign instead of FILE: paper, realistic, benchmark")
+    parser.add_argument("--example", help="a shipped campaign instead of FILE: paper, "
+                        "realistic, benchmark, sizes, sizes_ploe, two_faults")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--runs", type=_integer(1), help="cap the number of runs")
     parser.add_argument("--workers", type=_integer(1),
@@ -366,6 +367,9 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
                        help="attitude commands tracked by the LQR loop (excitation for PLOE)")
     group.add_argument("--calibration-runs", type=_integer(1), default=40,
                        help="fault-free runs that calibrate the detection threshold (40)")
+    group.add_argument("--multiple-faults", action="store_true",
+                       help="add one observer per pair of actuators to the bank, to isolate "
+                            "a second fault on another actuator after the first")
     group.add_argument("--seed", type=_seed, default=DEFAULT_SEED,
                        help=f"seed of the calibration draws and of the run's sensor noise, "
                             f"from separate streams ({DEFAULT_SEED})")
@@ -434,7 +438,8 @@ def _simulate(args: argparse.Namespace) -> int:
                                           rng=_streams(args.seed)[0],
                                           maneuver=args.maneuver, duration=args.duration,
                                           uncertainty=scenario.uncertainty,
-                                          sensors=scenario.sensors)
+                                          sensors=scenario.sensors,
+                                          multiple_faults=args.multiple_faults)
     result = simulator.run(scenario)
     diagnosis = scheme.diagnose(result)
     payload = {

@@ -46,6 +46,7 @@ class CampaignConfig:
     false_alarm_rate: float = 0.01
     margin: float = 2.0
     sigma: float | None = None  # None: rho / LAYER_GAIN (smofdi.detection.scheme)
+    multiple_faults: bool = False  # pair observers in the bank (a second fault)
     kinds: tuple[str, ...] = ("stuck", "ploe")
     actuators: tuple[int, ...] = (1, 2, 3, 4)
     stuck_values: tuple[float, ...] = (0.006,)
@@ -55,6 +56,7 @@ class CampaignConfig:
     onset_range: bool = False
     fault_duration: float = 5.0
     fault_free_fraction: float = 0.2
+    second_fault_gap: float | None = None  # a second fault this long after the first
     initial_state_std: tuple[float, ...] = INITIAL_SPREAD
     eta_amplitude: tuple[float, float] = (0.01, 0.01)
     mass_scale: tuple[float, float] = (1.0, 1.0)
@@ -128,7 +130,7 @@ def _model_table(model: dict, source: str) -> dict:
 
 def _detector_table(det: dict, source: str) -> dict:
     check_keys(det, f"{source} [detector]", set(),
-               {"calibration_runs", "false_alarm_rate", "margin", "sigma"})
+               {"calibration_runs", "false_alarm_rate", "margin", "sigma", "multiple_faults"})
     kw: dict = {}
     if "calibration_runs" in det:
         kw["calibration_runs"] = _integer(det["calibration_runs"], "[detector] calibration_runs", 2)
@@ -140,13 +142,18 @@ def _detector_table(det: dict, source: str) -> dict:
     for key in ("margin", "sigma"):
         if key in det:
             kw[key] = require_number(det[key], f"[detector] {key}", positive=True)
+    if "multiple_faults" in det:
+        if not isinstance(det["multiple_faults"], bool):
+            raise ConfigError("[detector] multiple_faults: expected true (pair observers in "
+                              "the bank, to isolate a second fault) or false")
+        kw["multiple_faults"] = det["multiple_faults"]
     return kw
 
 
 def _faults_table(f: dict, source: str, duration: float) -> dict:
     check_keys(f, f"{source} [faults]", {"kinds", "actuators"},
                {"stuck_values", "ploe_effectiveness", "bias_values", "onset", "onset_range",
-                "fault_duration", "fault_free_fraction"})
+                "fault_duration", "fault_free_fraction", "second_fault_gap"})
     kinds = f["kinds"]
     if not isinstance(kinds, list) or not kinds or any(k not in _KINDS for k in kinds):
         raise ConfigError(f"[faults] kinds: expected a list drawn from {list(_KINDS)}, got "
@@ -185,6 +192,16 @@ def _faults_table(f: dict, source: str, duration: float) -> dict:
         kw["fault_free_fraction"] = value
     if max(kw.get("onset", (5.0,))) >= duration:
         raise ConfigError(f"[faults] onset must be before the end of the run ({duration} s)")
+    if "second_fault_gap" in f:
+        gap = require_number(f["second_fault_gap"], "[faults] second_fault_gap", positive=True)
+        if max(kw.get("onset", (5.0,))) + gap >= duration:
+            raise ConfigError(f"[faults] second_fault_gap: the second fault (onset + "
+                              f"{gap:g} s) must start before the end of the run "
+                              f"({duration} s)")
+        if len(kw["actuators"]) < 2:
+            raise ConfigError("[faults] second_fault_gap: two faults need at least two "
+                              "actuators in [faults] actuators")
+        kw["second_fault_gap"] = gap
     return kw
 
 

@@ -47,7 +47,8 @@ def _design(config: CampaignConfig) -> CampaignContext:
     if key not in _DESIGNS:
         loop = closed_loop(HSVModel.build(config.vehicle, config.aero))
         scheme = build_scheme(loop.linear, sigma=config.sigma, sensors=config.sensors,
-                              position_limit=loop.position_limit)
+                              position_limit=loop.position_limit,
+                              multiple_faults=config.multiple_faults)
         _DESIGNS[key] = CampaignContext(loop, scheme, loop.simulator(observers=scheme.observers()))
     return _DESIGNS[key]
 

@@ -12,7 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..faults import PLOE, Bias, Stuck
+from ..faults import FAULT_KINDS, PLOE
 from ..simulation import Scenario, Simulator, Uncertainty
 from .config import CampaignConfig
 
@@ -27,15 +27,25 @@ CALIBRATION_RUNS = 2**32
 def draw_run(config: CampaignConfig, run: int, fault_free: bool = False) -> dict:
     """The parameters of run ``run``: fault, onset, initial state, dispersions, noise seed."""
     rng = np.random.default_rng([config.seed, run])
-    spec: dict = {"run": run, "kind": "none", "actuator": 0, "size": np.nan, "onset": np.nan}
-    if rng.random() >= config.fault_free_fraction and not fault_free:
+    spec: dict = {"run": run, "kind": "none", "actuator": 0, "size": np.nan, "onset": np.nan,
+                  "kind2": "none", "actuator2": 0, "size2": np.nan, "onset2": np.nan}
+
+    def fault(actuators):
         kind = config.kinds[rng.integers(len(config.kinds))]
         values = {"stuck": config.stuck_values, "ploe": config.ploe_effectiveness,
                   "bias": config.bias_values}[kind]
+        return kind, int(actuators[rng.integers(len(actuators))]), \
+            float(values[rng.integers(len(values))])
+
+    if rng.random() >= config.fault_free_fraction and not fault_free:
+        kind, actuator, size = fault(config.actuators)
         onset = (rng.uniform(*config.onset[:2]) if config.onset_range
                  else config.onset[rng.integers(len(config.onset))])
-        spec.update(kind=kind, actuator=int(config.actuators[rng.integers(len(config.actuators))]),
-                    size=float(values[rng.integers(len(values))]), onset=float(onset))
+        spec.update(kind=kind, actuator=actuator, size=size, onset=float(onset))
+        if config.second_fault_gap is not None:  # on another actuator
+            kind2, actuator2, size2 = fault([a for a in config.actuators if a != actuator])
+            spec.update(kind2=kind2, actuator2=actuator2, size2=size2,
+                        onset2=float(onset + config.second_fault_gap))
     x0 = rng.normal(0.0, 1.0, 6) * np.array(config.initial_state_std)
     spec.update({f"x0_{j}": float(v) for j, v in enumerate(x0)})
     spec["eta_amplitude"] = float(rng.uniform(*config.eta_amplitude))
@@ -53,13 +63,22 @@ def calibration_draws(config: CampaignConfig) -> list[dict]:
 
 def scenario_for(config: CampaignConfig, spec: dict) -> Scenario:
     """The scenario of a drawn run."""
-    faults = ()
-    if spec["kind"] != "none":
-        start, end = spec["onset"], min(spec["onset"] + config.fault_duration, config.duration)
-        make = {"stuck": lambda: Stuck(spec["actuator"], start, end, value=spec["size"]),
-                "ploe": lambda: PLOE(spec["actuator"], start, end, effectiveness=spec["size"]),
-                "bias": lambda: Bias(spec["actuator"], start, end, value=spec["size"])}
-        faults = (make[spec["kind"]](),)
+    faults = []
+    second = spec.get("kind2", "none") not in (None, "none")
+    for suffix in ("", "2") if second else ("",):
+        kind = spec["kind" + suffix]
+        if kind == "none":
+            continue
+        start = spec["onset" + suffix]
+        # with a second fault both last to the end (the first still acts when it starts)
+        end = config.duration if second else min(start + config.fault_duration,
+                                                  config.duration)
+        actuator, size = int(spec["actuator" + suffix]), spec["size" + suffix]
+        if kind == "ploe":
+            faults.append(PLOE(actuator, start, end, effectiveness=size))
+        else:
+            faults.append(FAULT_KINDS[kind](actuator, start, end, value=size))
+    faults = tuple(faults)
     return Scenario(duration=config.duration, dt=config.dt, faults=faults,
                     initial_state=tuple(spec[f"x0_{j}"] for j in range(6)),
                     uncertainty=Uncertainty((spec["eta_amplitude"],), (1.0,), (0.0,)),

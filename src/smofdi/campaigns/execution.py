@@ -51,6 +51,7 @@ def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
             isolated_actuator=iso.actuator if iso else None,
             isolation_confidence=iso.confidence if iso else None,
             candidates=",".join(map(str, iso.candidates)) if iso else "",
+            isolated_actuators=",".join(map(str, diagnosis.isolated_actuators)),
             correct_isolation=metrics.correct_isolation,
             ambiguous_isolation=metrics.ambiguous_isolation,
             estimate_kind=est.kind if est else None, kind_correct=metrics.kind_correct,

@@ -19,14 +19,16 @@ from .config import CampaignConfig
 
 __all__ = ["CampaignStore", "chunk_ids", "typed_rows"]
 
-_FLOATS = ("size", "onset", "eta_amplitude", "mass_scale", "t_end", "detection_time", "delay",
+_FLOATS = ("size", "onset", "size2", "onset2", "eta_amplitude", "mass_scale", "t_end",
+           "detection_time", "delay",
            "isolation_confidence", "lambda_hat", "offset_hat", "estimate_error",
            "estimate_relative_error", "sliding_lost_fraction", "peak_before",
            "peak_after") + tuple(f"x0_{j}" for j in range(6))
 _BOOLS = ("detected", "false_alarm", "missed", "correct_isolation", "ambiguous_isolation",
           "kind_correct")
-_INTS = ("run", "actuator", "noise_seed", "isolated_actuator")
-_STRINGS = ("kind", "status", "message", "candidates", "estimate_kind")
+_INTS = ("run", "actuator", "actuator2", "noise_seed", "isolated_actuator")
+_STRINGS = ("kind", "kind2", "status", "message", "candidates", "estimate_kind",
+            "isolated_actuators")
 
 
 def chunk_ids(config: CampaignConfig, runs: int) -> list[tuple[int, range]]:
@@ -37,13 +39,14 @@ def chunk_ids(config: CampaignConfig, runs: int) -> list[tuple[int, range]]:
 
 
 #: every column of a result row, in the stored order: the draws, then the outcome
-COLUMNS = ("run", "kind", "actuator", "size", "onset", *(f"x0_{j}" for j in range(6)),
+COLUMNS = ("run", "kind", "actuator", "size", "onset", "kind2", "actuator2", "size2", "onset2",
+           *(f"x0_{j}" for j in range(6)),
            "eta_amplitude", "mass_scale", "noise_seed", "status", "message", "t_end",
            "detected", "detection_time", "delay", "false_alarm", "missed",
-           "isolated_actuator", "isolation_confidence", "candidates", "correct_isolation",
-           "ambiguous_isolation", "estimate_kind", "kind_correct", "lambda_hat", "offset_hat",
-           "estimate_error", "estimate_relative_error", "sliding_lost_fraction", "peak_before",
-           "peak_after")
+           "isolated_actuator", "isolation_confidence", "candidates", "isolated_actuators",
+           "correct_isolation", "ambiguous_isolation", "estimate_kind", "kind_correct",
+           "lambda_hat", "offset_hat", "estimate_error", "estimate_relative_error",
+           "sliding_lost_fraction", "peak_before", "peak_after")
 
 
 @functools.lru_cache(maxsize=1)

@@ -69,6 +69,14 @@ def summarise_campaign(frame: pd.DataFrame) -> dict:
         counts = group.estimate_kind.fillna("none").astype(str).value_counts().to_dict()
         kinds[str(kind)] = {str(k): int(v) for k, v in counts.items()}
     delays = faulty.delay.dropna()
+    two = faulty[faulty.kind2.notna() & (faulty.kind2 != "none")] if "kind2" in faulty \
+        else faulty.iloc[:0]
+    two_faults = None
+    if len(two):
+        both = two.correct_isolation.fillna(False).astype(bool)
+        found = two.isolated_actuators.fillna("").astype(str).str.count(",") >= 1
+        two_faults = {"runs": int(len(two)), "both_isolated_rate": float(both.mean()),
+                      "second_found_rate": float(found.mean())}
     return {
         "runs": int(len(frame)),
         "completed": int(len(ok)),
@@ -88,6 +96,7 @@ def summarise_campaign(frame: pd.DataFrame) -> dict:
         "by_size": by_size,
         "isolation_confusion": confusion,
         "kind_confusion": kinds,
+        "two_faults": two_faults,
         "roc": roc_curve(frame).to_dict("records"),
     }
 

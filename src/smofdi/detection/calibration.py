@@ -59,13 +59,16 @@ def calibrate(detectors: dict, runner, scenarios, *, false_alarm_rate: float = 0
 def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver: str = "none",
                       duration: float = 20.0, uncertainty: Uncertainty | None = None,
                       false_alarm_rate: float = 0.01, margin: float = 2.0, scheme=None,
-                      dt: float = 0.01, spread=INITIAL_SPREAD, sensors=None):
+                      dt: float = 0.01, spread=INITIAL_SPREAD, sensors=None,
+                      multiple_faults: bool = False):
     """The FDI scheme of ``loop`` (a :class:`smofdi.closed_loop.ClosedLoop`), its threshold
     calibrated on ``runs`` fault-free flights with ``sensors``, and the simulator that
     carries its observers. With sensors that run the observers by frames the scheme is
-    designed for that frame rate."""
+    designed for that frame rate; with ``multiple_faults`` the bank has pair observers
+    (a second fault on another actuator, :meth:`FDIScheme.second_fault`)."""
     scheme = scheme or build_scheme(loop.linear, sensors=sensors,
-                                    position_limit=loop.position_limit)
+                                    position_limit=loop.position_limit,
+                                    multiple_faults=multiple_faults)
     simulator = loop.simulator(observers=scheme.observers())
     scenarios = calibration_scenarios(runs, rng, duration=duration, dt=dt, maneuver=maneuver,
                                       uncertainty=uncertainty, spread=spread,

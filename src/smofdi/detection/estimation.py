@@ -125,7 +125,7 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
     if moves:
         fits["ploe"] = _fit(u_l[:, None], g_hat, w)
     residuals = {kind: fit[2] for kind, fit in fits.items()}
-    kind = _classify(fits, moves)
+    kind = _classify(fits, moves, float(t[-1] - t[0]))
     if kind == "stuck":
         (f,), (f_std,), _ = fits["stuck"]
         return FaultEstimate("stuck", 0.0, 0.0, float(f), float(f_std), n,
@@ -149,7 +149,7 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
                          residuals=residuals)
 
 
-def _classify(fits: dict, moves: bool) -> str:
+def _classify(fits: dict, moves: bool, span: float) -> str:
     """The kind whose residual every other kind exceeds :data:`EVIDENCE`-fold, or
     ``unknown``; drift has two parameters (it holds bias, and a ramp of the command can
     mimic a stuck surface), so it is a candidate only where it beats every one-parameter
@@ -160,8 +160,14 @@ def _classify(fits: dict, moves: bool) -> str:
     (a,), _, _ = fits["ploe"]
     if not MIN_EFFECTIVENESS <= 1.0 + a < 1.0:
         rss["ploe"] = math.inf  # no loss, or so much that the surface is as good as stuck
-    if not all(rss[k] >= EVIDENCE * rss["drift"] for k in ("stuck", "bias", "ploe")):
-        del rss["drift"]  # two parameters: only where no one-parameter kind comes near
+    (b, r), _, _ = fits["drift"]
+    rise = abs(r) * span
+    if not (all(rss[k] >= EVIDENCE * rss[j] for j in ("drift",)
+                for k in ("stuck", "bias", "ploe")) and rise >= abs(b)):
+        # two parameters: only where no one-parameter kind comes near, and where the ramp
+        # rises over the window more than its offset at the start (else: a bias that the
+        # linear model's slow error tilts)
+        del rss["drift"]
     best = min(rss, key=rss.get)
     others = [v for k, v in rss.items() if k != best and not (best == "drift" and k == "bias")]
     return best if all(v >= EVIDENCE * rss[best] for v in others) else "unknown"

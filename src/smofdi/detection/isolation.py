@@ -48,3 +48,4 @@ def isolate(t: np.ndarray, results: dict[int, object], designs: dict[int, object
         else 1.0
     candidates = tuple(sorted(i for i in ranked if scores[i] <= ambiguity * r_min + 1e-15))
     return Isolation(best, float(confidence), candidates, scores)
+

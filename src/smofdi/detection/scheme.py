@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import itertools
 import warnings
 from dataclasses import dataclass, field, replace
 
@@ -66,6 +67,8 @@ class DetectorSettings:
         trim (docs/model.md), and the loop's transient when a fault ends follows no fault
         model; ``inf`` takes the whole fault window
     activity_window : RMS window of the command for the adaptive threshold
+    second_arming : a second fault is looked for from this long after the first alarm
+        (the loop's reaction to the first fault)
     clear_time : the fault window ends where the residual has stayed below the threshold
         this long (the fault has gone; the record's end otherwise)
     sliding_lost : the injection is saturated, so the sliding motion lost and the
@@ -78,10 +81,30 @@ class DetectorSettings:
     persistence: float = 0.01
     latch: bool = True
     isolation_window: float = 0.5
-    estimation_window: float = 2.0
+    estimation_window: float = 1.0
     activity_window: float = 0.5
     sliding_lost: float = 0.9
     clear_time: float = 1.0
+    second_arming: float = 1.5
+
+
+@dataclass(frozen=True)
+class SecondFault:
+    """A second fault found after the first: its alarm (on the first actuator's bank
+    observer, whose unknown input no longer explains the injection), the pair observer that
+    isolated it, and its estimate."""
+
+    alarm: Alarm
+    actuator: int
+    isolation: Isolation
+    estimate: FaultEstimate | None
+    sliding_lost_fraction: float | None
+
+    def to_dict(self) -> dict:
+        return {"alarm": vars(self.alarm), "actuator": self.actuator,
+                "isolation": self.isolation.to_dict(),
+                "estimate": self.estimate.to_dict() if self.estimate else None,
+                "sliding_lost_fraction": self.sliding_lost_fraction}
 
 
 @dataclass(frozen=True)
@@ -97,6 +120,8 @@ class Diagnosis:
         observer's injection was saturated (those samples are left out of the estimate)
     trim_deflection, position_limit : the trim deflections and the travel [rad], to give
         stuck values as absolute positions and to score absolute stuck and hard-over faults
+    second : a second fault on another actuator after the first (a scheme with pair
+        observers, ``build_scheme(..., multiple_faults=True)``), or ``None``
     """
 
     t: np.ndarray
@@ -109,20 +134,37 @@ class Diagnosis:
     sliding_lost_fraction: float | None = None
     trim_deflection: np.ndarray | None = None
     position_limit: float = DEFAULT_POSITION_LIMIT
+    second: SecondFault | None = None
+
+    @property
+    def isolated_actuators(self) -> tuple[int, ...]:
+        """The isolated actuators in onset order (two with a second fault)."""
+        first = () if self.isolation is None or self.isolation.actuator is None else \
+            (self.isolation.actuator,)
+        return first + ((self.second.actuator,) if self.second is not None else ())
+
+    @property
+    def estimates(self) -> dict[int, FaultEstimate]:
+        """One estimate per isolated actuator."""
+        out = {}
+        if self.estimate is not None and self.isolation is not None:
+            out[self.isolation.actuator] = self.estimate
+        if self.second is not None and self.second.estimate is not None:
+            out[self.second.actuator] = self.second.estimate
+        return out
 
     @property
     def detected(self) -> bool:
         return bool(self.alarms)
 
-    def _estimate_dict(self) -> dict:
-        if self.estimate is None:
+    def _estimate_dict(self, actuator, estimate) -> dict:
+        if estimate is None:
             return {}
-        payload = self.estimate.to_dict()
+        payload = estimate.to_dict()
         stuck = payload["stuck_value"]
         payload["stuck_position"] = None  # absolute [rad]
         if stuck is not None and self.trim_deflection is not None:
-            payload["stuck_position"] = stuck + float(
-                self.trim_deflection[self.isolation.actuator - 1])
+            payload["stuck_position"] = stuck + float(self.trim_deflection[actuator - 1])
         return payload
 
     @property
@@ -131,9 +173,10 @@ class Diagnosis:
 
     def metrics(self, faults) -> RunMetrics:
         iso = self.isolation
+        candidates = self.isolated_actuators if self.second is not None else \
+            (iso.candidates if iso else ())
         return run_metrics(faults, self.detection_time, iso.actuator if iso else None,
-                           iso.candidates if iso else (), self.estimate,
-                           self.trim_deflection, self.position_limit)
+                           candidates, self.estimate, self.trim_deflection, self.position_limit)
 
     def to_dict(self, faults=()) -> dict:
         m = self.metrics(faults)
@@ -143,12 +186,21 @@ class Diagnosis:
             "isolated_actuator": self.isolation.actuator if self.isolation else None,
             "isolation": self.isolation.to_dict() if self.isolation else None,
             "fault_kind": self.estimate.kind if self.estimate else None,
-            "estimate": self._estimate_dict(),
+            "estimate": self._estimate_dict(self.isolation.actuator if self.isolation else None,
+                                            self.estimate),
             "false_alarm": m.false_alarm,
             "alarm": vars(self.alarms[0]) if self.alarms else None,
             "actuators_without_observer": list(self.without_observer),
             "sliding_lost_fraction": self.sliding_lost_fraction,
+            "isolated_actuators": list(self.isolated_actuators),
+            "estimates": {str(i): self._estimate_dict(i, e) for i, e in self.estimates.items()},
+            "second_fault": self.second.to_dict() if self.second is not None else None,
         }
+
+
+#: a second fault's alarm needs the first's observer's unmatched residual to step up this
+#: many times over its level one to two windows before
+SECOND_JUMP = 3.0
 
 
 def fault_window_end(t, residual, threshold, start: float, clear_time: float) -> float:
@@ -281,15 +333,18 @@ class FDIScheme(_Thresholded):
     bank: dict[int, SMODesign]
     settings: DetectorSettings = field(default_factory=DetectorSettings)
     threshold: Threshold | None = None
-    unavailable: dict[int, str] = field(default_factory=dict)  # actuator -> why no observer
+    # actuator (or pair of actuators) -> why it has no observer
+    unavailable: dict = field(default_factory=dict)
     position_limit: float = DEFAULT_POSITION_LIMIT  # the surfaces' travel [rad]
+    pairs: dict[tuple[int, int], SMODesign] = field(default_factory=dict)
 
     @property
     def residual_name(self) -> str:
         return f"{self.detector.name}.injection"
 
     def observers(self) -> list[SMODesign]:
-        return [self.detector] + [self.bank[i] for i in sorted(self.bank)]
+        return ([self.detector] + [self.bank[i] for i in sorted(self.bank)]
+                + [self.pairs[k] for k in sorted(self.pairs)])
 
     def residual_vector(self, result) -> np.ndarray:
         return injection_vector(result.observers[self.detector.name], self.detector)
@@ -308,10 +363,81 @@ class FDIScheme(_Thresholded):
                 i = isolation.actuator
                 end = min(start + s.estimation_window,
                           fault_window_end(t, residual, threshold, start, s.clear_time))
+                second = self.second_fault(result, i, start, threshold) if self.pairs \
+                    else None
+                if second is not None:
+                    end = min(end, second.alarm.onset)
                 estimate, lost = self.estimate(result, i, start, end)
+                return Diagnosis(t, residual, threshold, alarms, isolation, estimate,
+                                 self.without_observer, lost, result.u_trim,
+                                 self.position_limit, second)
         return Diagnosis(t, residual, threshold, alarms, isolation, estimate,
-                         tuple(sorted(self.unavailable)), lost, result.u_trim,
-                         self.position_limit)
+                         self.without_observer, lost, result.u_trim, self.position_limit)
+
+    @property
+    def without_observer(self) -> tuple[int, ...]:
+        """The actuators the single bank has no observer for."""
+        return tuple(sorted(k for k in self.unavailable if isinstance(k, int)))
+
+    def _evaluated(self, t, vector) -> np.ndarray:
+        """``vector`` (T, p) evaluated as the detector's residual is (same window, scales)."""
+        s = self.settings
+        if s.evaluation == "whitened":
+            return whitened(t, vector, s.window, self.threshold.scale)
+        return evaluate(t, np.linalg.norm(vector, axis=1), s.evaluation, s.window)
+
+    def second_fault(self, result, first: int, start: float, threshold: np.ndarray
+                     ) -> SecondFault | None:
+        """A second fault after the first on actuator ``first``.
+
+        The first's bank observer explains a fault on its own column, so its unmatched
+        injection ``(I - E2 W) nu`` (evaluated as the detector's residual) is small while
+        only that actuator has failed. It also grows when the loop, reacting to the first
+        fault, drives the healthy surfaces far from trim, where the linear model's B no
+        longer holds. So, from ``settings.second_arming`` after the first alarm (the loop's
+        reaction), a second alarm needs the evaluated residual above the detector's threshold
+        *and* :data:`SECOND_JUMP` times above its largest value over the preceding
+        ``window``-to-``2 window`` (a step, not the slow growth of a model error), for the
+        detector's persistence. The pair observer ``{first, j}`` that then leaves the least
+        unmatched injection over the isolation window isolates ``j`` (as
+        :func:`smofdi.detection.isolation.isolate` does for the single bank), and its column
+        ``j`` of ``g_hat`` gives the estimate."""
+        s = self.settings
+        t = result.t
+        design = self.bank[first]
+        observer = result.observers[design.name]
+        unmatched = observer.nu - observer.fault_estimate @ design.E2.T
+        evaluated = self._evaluated(t, unmatched)
+        pairs = {j: self.pairs[tuple(sorted((first, j)))] for j in self.bank
+                 if j != first and tuple(sorted((first, j))) in self.pairs}
+        if not pairs:
+            return None
+        lag = 2.0 * s.window
+        k0 = np.searchsorted(t, t - 2.0 * lag)
+        k1 = np.searchsorted(t, t - lag)
+        before = np.array([np.max(evaluated[a:b]) if b > a else np.inf
+                           for a, b in zip(k0, k1, strict=True)])
+        jump = evaluated > SECOND_JUMP * before
+        stepped = np.where(jump & (t - 2.0 * lag >= start), threshold, np.inf)
+        alarms = decide(t, evaluated, stepped, residual=f"{design.name}.unmatched",
+                        arming_time=start + s.second_arming, persistence=s.persistence)
+        if not alarms:
+            return None
+        alarm = alarms[0]
+        results = {j: result.observers[d.name] for j, d in pairs.items()}
+        isolation = isolate(t, results, pairs, alarm.onset, s.isolation_window)
+        j = isolation.actuator
+        if j is None:
+            return None
+        pair = pairs[j]
+        column = pair.unknown_input.actuators.index(j)
+        inside = (t >= alarm.time) & (t <= alarm.time + s.estimation_window)
+        held = np.linalg.norm(results[j].nu, axis=1) < s.sliding_lost * pair.rho
+        use = inside & held
+        lost = float(1.0 - np.count_nonzero(use) / max(np.count_nonzero(inside), 1))
+        estimate = estimate_fault(results[j].fault_estimate[use, column],
+                                  result.u_c[use, j - 1], t[use])
+        return SecondFault(alarm, j, isolation, estimate, lost)
 
     def sliding_held(self, result, actuator: int) -> np.ndarray:
         """(T,) true where the bank observer of ``actuator`` keeps its injection below
@@ -370,7 +496,8 @@ def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = No
                  settings: DetectorSettings | None = None, detector_input: str | None = None,
                  solver: str | None = None, decay_rate: float | str | None = "auto",
                  pole_radius: float = 20.0, sensors=None,
-                 position_limit: float = DEFAULT_POSITION_LIMIT) -> FDIScheme:
+                 position_limit: float = DEFAULT_POSITION_LIMIT,
+                 multiple_faults: bool = False) -> FDIScheme:
     """The scheme for a linear design model (``A, B, C, D`` attributes).
 
     The detector takes the largest feasible unknown-input set that includes ``eta`` (the
@@ -395,6 +522,11 @@ def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = No
     ``sensors`` that run the observers by frames (:class:`smofdi.simulation.Sensors`), every
     SMO is designed for that frame rate (its boundary layer, see
     :mod:`smofdi.observers.discrete`) and the settings default to :func:`for_sensors`.
+    With ``multiple_faults`` the bank also holds one observer per pair of actuators,
+    ``actuators:i,j+uncertainty`` (or ``actuators:i,j``): three unknown inputs for four
+    outputs meet the matching condition (``q <= p``), and the pairs' invariant zeros are
+    checked like every design's (none are unstable on the shipped model); it finds a second
+    fault on another actuator after the first (:meth:`FDIScheme.second_fault`).
     """
     A, B, C, D = linear.A, linear.B, linear.C, linear.D
     if decay_rate == "auto":
@@ -428,11 +560,23 @@ def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = No
                 reasons.append(f"{candidate}: {' '.join(str(exc).split())}")
         else:
             unavailable[i] = "; ".join(reasons)
+    pairs = {}
+    if multiple_faults:
+        for i, j in itertools.combinations(sorted(bank), 2):
+            reasons = []
+            for candidate in (f"actuators:{i},{j}+uncertainty", f"actuators:{i},{j}"):
+                try:
+                    pairs[(i, j)] = design(candidate, f"smo_{i}_{j}")
+                    break
+                except (ValueError, LMIError) as exc:
+                    reasons.append(f"{candidate}: {' '.join(str(exc).split())}")
+            else:
+                unavailable[(i, j)] = "; ".join(reasons)
     if unavailable:
         warnings.warn(f"no isolation observer for actuator(s) {sorted(unavailable)}: "
                       f"{unavailable}", stacklevel=2)
     return FDIScheme(detector, bank, settings or for_sensors(sensors), unavailable=unavailable,
-                     position_limit=float(position_limit))
+                     position_limit=float(position_limit), pairs=pairs)
 
 
 def build_detectors(linear, sigma: float | None = None, baselines: dict | None = None,
