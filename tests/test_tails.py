@@ -195,3 +195,23 @@ def test_a_campaign_can_draw_a_second_fault():
     table["faults"]["second_fault_gap"] = 8.0
     with pytest.raises(ConfigError, match="must start before the end of the run"):
         campaign_from_dict(table)
+
+
+def test_the_equivalent_input_removes_the_boundary_layers_lag(loop, schemes):
+    """On the linear plant with a constant fault, once the sliding motion has settled,
+    ``W (nu - l_v e_y)`` is the fault (the layer's steady state ``0 = l_v e2 + E2 g - nu``),
+    while ``W nu`` alone lags it by ``W l_v e2``."""
+    from smofdi import simulate_linear
+
+    _, scheme = schemes
+    design = scheme.bank[1]
+    L = loop.linear
+    g = 0.05
+    run = simulate_linear(L.A, L.B, L.C, design, t_final=6.0, x0=np.zeros(6),
+                          fault=lambda t: np.array([g if t >= 1.0 else 0.0, 0, 0, 0]),
+                          eta=lambda t: np.zeros(1))
+    late = run.t >= 5.0
+    plain = run.fault_estimate[late, 0]
+    corrected = design.equivalent_input(run.nu[late], run.e_y[late])[:, 0]
+    assert np.max(np.abs(plain - g)) > 1e-3 * g  # the lag is there to remove
+    assert np.max(np.abs(corrected - g)) < 0.05 * np.max(np.abs(plain - g))

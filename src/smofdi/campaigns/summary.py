@@ -176,7 +176,9 @@ def _figures(frame: pd.DataFrame, summary: dict) -> dict[str, bytes]:
     axis.imshow(matrix, cmap="Blues", aspect="auto")
     for i in range(matrix.shape[0]):
         for j in range(len(found)):
-            axis.text(j, i, int(matrix[i, j]), ha="center", va="center")
+            dark = matrix[i, j] > 0.5 * max(float(matrix.max()), 1.0)
+            axis.text(j, i, int(matrix[i, j]), ha="center", va="center",
+                      color="white" if dark else "black")
     axis.set_xticks(range(len(found)), found)
     axis.set_yticks(range(len(true_kinds)), true_kinds)
     axis.set_xlabel("estimated kind (none: not isolated)")

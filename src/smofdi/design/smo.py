@@ -165,6 +165,15 @@ class SMODesign:
             Hy=np.zeros((n, p)), C=self.C, P2=self.P2_unit, rho=self.rho, sigma=self.sigma,
             W=self.W, name=self.name)
 
+    def equivalent_input(self, nu: np.ndarray, e_y: np.ndarray) -> np.ndarray:
+        """``g_hat = W (nu - l_v e_y)`` (T, q): the reconstruction with the boundary layer's
+        linear term. Inside the layer ``e2' = l_v e2 + E2 g - nu`` (``e2 = e_y``, as
+        ``C T1^-1 = [0 I]``), so at a steady ``e2`` the equivalent injection is
+        ``E2 g = nu - l_v e2``; ``W nu`` alone lags ``g`` by ``W l_v e2`` (the bound of
+        :meth:`reconstruction_bound`). The same relation holds at a frame rate, where each
+        frame maps ``e2`` by ``e^{l_v T}`` plus the injection's share."""
+        return (np.asarray(nu) - np.asarray(e_y) @ self.lmi.lv.T) @ self.W.T
+
     def max_step(self) -> float:
         """Largest RK4 step of the step rule, see :func:`smofdi.observers.step_limit`."""
         return step_limit(self.observer_form())

@@ -3,7 +3,8 @@ from the reconstruction over the fault window.
 
 With the fault on actuator ``i`` the isolation observer reconstructs
 ``g_i = (lambda_i - 1) u_l,i + f_i`` (eq. (9)), ``u_l`` the command after the actuator limits
-(what a healthy surface does). Each fault kind is a model of ``g_hat`` with its own
+(what a healthy surface does), as ``W (nu - l_v e_y)``
+(:meth:`smofdi.design.smo.SMODesign.equivalent_input`). Each fault kind is a model of ``g_hat`` with its own
 parameters, fitted by least squares over the window:
 
 =========  =====================================  ==========================

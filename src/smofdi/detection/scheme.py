@@ -435,8 +435,8 @@ class FDIScheme(_Thresholded):
         held = np.linalg.norm(results[j].nu, axis=1) < s.sliding_lost * pair.rho
         use = inside & held
         lost = float(1.0 - np.count_nonzero(use) / max(np.count_nonzero(inside), 1))
-        estimate = estimate_fault(results[j].fault_estimate[use, column],
-                                  result.u_c[use, j - 1], t[use])
+        g_hat = pair.equivalent_input(results[j].nu[use], results[j].e_y[use])[:, column]
+        estimate = estimate_fault(g_hat, result.u_c[use, j - 1], t[use])
         return SecondFault(alarm, j, isolation, estimate, lost)
 
     def sliding_held(self, result, actuator: int) -> np.ndarray:
@@ -456,8 +456,10 @@ class FDIScheme(_Thresholded):
         held = self.sliding_held(result, actuator)
         use = inside & held
         lost = float(1.0 - np.count_nonzero(use) / max(np.count_nonzero(inside), 1))
-        g_hat = result.observers[self.bank[actuator].name].fault_estimate[:, 0]
-        return estimate_fault(g_hat[use], result.u_c[use, actuator - 1], t[use]), lost
+        design = self.bank[actuator]
+        observer = result.observers[design.name]
+        g_hat = design.equivalent_input(observer.nu[use], observer.e_y[use])[:, 0]
+        return estimate_fault(g_hat, result.u_c[use, actuator - 1], t[use]), lost
 
 
 @dataclass(frozen=True)
