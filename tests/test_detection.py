@@ -296,3 +296,25 @@ def test_a_failed_bank_design_is_recorded_not_fatal(loop, monkeypatch):
         duration=7.0, dt=0.005, faults=(Stuck(1, 5.0, 7.0, value=0.006),))))
     assert diagnosis.isolation.actuator == 1
     assert diagnosis.to_dict()["actuators_without_observer"] == [3]
+
+
+def test_isolation_under_noise_averages_the_injection_before_its_norm():
+    """Two observers, each holding one output channel's unknown input; the fault enters
+    channel 1 (0.003) under white noise of 0.01 on both. The mean of the raw norms cannot
+    tell the observers apart; averaging the unmatched vector over 0.4 s first can."""
+    from types import SimpleNamespace
+
+    from smofdi.detection.isolation import isolate
+
+    rng = np.random.default_rng(31)
+    t = np.arange(0.0, 2.0, 0.001)
+    nu = np.column_stack([0.003 + rng.normal(0, 0.01, t.size), rng.normal(0, 0.01, t.size)])
+    designs = {1: SimpleNamespace(E2=np.array([[1.0], [0.0]])),
+               2: SimpleNamespace(E2=np.array([[0.0], [1.0]]))}
+    results = {i: SimpleNamespace(nu=nu, fault_estimate=nu @ np.linalg.pinv(d.E2).T)
+               for i, d in designs.items()}
+    raw = isolate(t, results, designs, 1.0, 0.5)
+    assert raw.candidates == (1, 2)  # ambiguous: the noise dominates each sample's norm
+    smoothed = isolate(t, results, designs, 1.0, 0.5, smoothing=0.4)
+    assert smoothed.actuator == 1 and smoothed.candidates == (1,)
+    assert smoothed.confidence > 0.5

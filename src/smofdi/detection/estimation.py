@@ -16,13 +16,13 @@ drift      ``b + r (t - t_0)``                    ``u_l + b + r (t - t_0)``
 ploe       ``(lambda - 1) u_l``, ``0 < lambda < 1``  ``lambda u_l``
 =========  =====================================  ==========================
 
-The kind is the model with the smallest residual when every other model leaves at least
-:data:`EVIDENCE` times more (drift, with two parameters, must leave ``EVIDENCE`` times
-less than every one-parameter kind; PLOE needs ``MIN_EFFECTIVENESS <= lambda_hat < 1``);
-otherwise the data do not tell the kinds apart (a command that hardly moves makes stuck,
-bias and PLOE alike) and the kind is ``unknown``. Standard
-errors account for the serial correlation of the residuals (an AR(1) effective sample size),
-so they are not the over-confident ones of independent samples.
+The kind is the model with the smallest residual (its part beyond the noise of ``g_hat``)
+when every other model leaves at least :data:`EVIDENCE` times more. Drift, with two
+parameters, must leave ``EVIDENCE`` times less than every one-parameter kind; PLOE needs
+``MIN_EFFECTIVENESS <= lambda_hat < 1``. Otherwise the data do not tell the kinds apart (a
+command that hardly moves makes stuck, bias and PLOE alike) and the kind is ``unknown``.
+Standard errors account for the serial correlation of the residuals (an AR(1) effective
+sample size), so they are not the over-confident ones of independent samples.
 """
 
 from __future__ import annotations
@@ -38,6 +38,9 @@ __all__ = ["FaultEstimate", "estimate_fault", "EVIDENCE", "KINDS", "RECONSTRUCTI
 KINDS = ("stuck", "bias", "drift", "ploe")
 #: how many times more residual every other kind must leave
 EVIDENCE = 2.0
+#: the residuals are compared beyond the noise of ``g_hat`` (estimated from its
+#: sample-to-sample steps); a misfit below this share of the noise counts as none
+NOISE_SHARE = 0.25
 #: a PLOE leaving less effectiveness than this is not told from a stuck surface (both
 #: hardly follow the command); the kind is then decided between stuck and the others
 MIN_EFFECTIVENESS = 0.15
@@ -126,7 +129,9 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
     if moves:
         fits["ploe"] = _fit(u_l[:, None], g_hat, w)
     residuals = {kind: fit[2] for kind, fit in fits.items()}
-    kind = _classify(fits, moves, float(t[-1] - t[0]))
+    # the misfit beyond the noise decides: a model that leaves only noise has none
+    noise_w = noise * float(np.sqrt(np.mean(w * w)))
+    kind = _classify(fits, moves, float(t[-1] - t[0]), noise_w)
     if kind == "stuck":
         (f,), (f_std,), _ = fits["stuck"]
         return FaultEstimate("stuck", 0.0, 0.0, float(f), float(f_std), n,
@@ -150,14 +155,16 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
                          residuals=residuals)
 
 
-def _classify(fits: dict, moves: bool, span: float) -> str:
+def _classify(fits: dict, moves: bool, span: float, noise: float = 0.0) -> str:
     """The kind whose residual every other kind exceeds :data:`EVIDENCE`-fold, or
     ``unknown``; drift has two parameters (it holds bias, and a ramp of the command can
     mimic a stuck surface), so it is a candidate only where it beats every one-parameter
     kind so."""
     if not moves:  # without a moving command stuck, bias and PLOE leave the same residual
         return "unknown"
-    rss = {k: fits[k][2] for k in ("stuck", "bias", "ploe", "drift")}
+    floor = (NOISE_SHARE * noise) ** 2  # misfit beyond the noise [weighted rms]
+    rss = {k: math.sqrt(max(fits[k][2] ** 2 - noise ** 2, floor))
+           for k in ("stuck", "bias", "ploe", "drift")}
     (a,), _, _ = fits["ploe"]
     if not MIN_EFFECTIVENESS <= 1.0 + a < 1.0:
         rss["ploe"] = math.inf  # no loss, or so much that the surface is as good as stuck

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .residuals import unmatched_residual
+from .residuals import moving_mean, unmatched_residual
 
 __all__ = ["Isolation", "isolate"]
 
@@ -34,13 +34,27 @@ class Isolation:
 
 
 def isolate(t: np.ndarray, results: dict[int, object], designs: dict[int, object],
-            start: float, window: float, ambiguity: float = 1.5) -> Isolation:
-    """Isolate from the bank's observer results (keyed by actuator number)."""
+            start: float, window: float, ambiguity: float = 1.5,
+            smoothing: float | None = None) -> Isolation:
+    """Isolate from the bank's observer results (keyed by actuator number).
+
+    With ``smoothing`` [s] (noisy sensors) each observer's unmatched injection vector is
+    first averaged over that trailing window (:func:`~smofdi.detection.residuals.moving_mean`),
+    channel by channel, before its norm: white measurement noise then averages out, while
+    the norm of the raw vector would add it up (the same reason as the ``whitened``
+    detection residual's)."""
     inside = (t >= start) & (t <= start + window)
     if not np.any(inside):
         return Isolation(None, 0.0, (), {})
-    scores = {i: float(np.mean(unmatched_residual(results[i], designs[i], inside)))
-              for i in results}
+    if smoothing is None:
+        scores = {i: float(np.mean(unmatched_residual(results[i], designs[i], inside)))
+                  for i in results}
+    else:
+        scores = {}
+        for i in results:
+            o, d = results[i], designs[i]
+            vector = moving_mean(t, o.nu - o.fault_estimate @ d.E2.T, smoothing)
+            scores[i] = float(np.mean(np.linalg.norm(vector[inside], axis=1)))
     ranked = sorted(scores, key=scores.get)
     best = ranked[0]
     r_min = scores[best]

@@ -358,7 +358,8 @@ class FDIScheme(_Thresholded):
         if alarms and self.bank:
             start = alarms[0].time
             results = {i: result.observers[d.name] for i, d in self.bank.items()}
-            isolation = isolate(t, results, self.bank, start, s.isolation_window)
+            isolation = isolate(t, results, self.bank, start, s.isolation_window,
+                                smoothing=self._smoothing)
             if isolation.actuator is not None:
                 i = isolation.actuator
                 end = min(start + s.estimation_window,
@@ -373,6 +374,11 @@ class FDIScheme(_Thresholded):
                                  self.position_limit, second)
         return Diagnosis(t, residual, threshold, alarms, isolation, estimate,
                          self.without_observer, lost, result.u_trim, self.position_limit)
+
+    @property
+    def _smoothing(self) -> float | None:
+        """The isolation's averaging window: the detector's with noisy sensors."""
+        return self.settings.window if self.settings.evaluation == "whitened" else None
 
     @property
     def without_observer(self) -> tuple[int, ...]:
@@ -425,7 +431,8 @@ class FDIScheme(_Thresholded):
             return None
         alarm = alarms[0]
         results = {j: result.observers[d.name] for j, d in pairs.items()}
-        isolation = isolate(t, results, pairs, alarm.onset, s.isolation_window)
+        isolation = isolate(t, results, pairs, alarm.onset, s.isolation_window,
+                            smoothing=self._smoothing)
         j = isolation.actuator
         if j is None:
             return None
