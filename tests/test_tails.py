@@ -215,3 +215,27 @@ def test_the_equivalent_input_removes_the_boundary_layers_lag(loop, schemes):
     corrected = design.equivalent_input(run.nu[late], run.e_y[late])[:, 0]
     assert np.max(np.abs(plain - g)) > 1e-3 * g  # the lag is there to remove
     assert np.max(np.abs(corrected - g)) < 0.05 * np.max(np.abs(plain - g))
+
+
+def test_the_interval_relation_does_not_lag_a_ramp(loop, schemes):
+    """A ramping fault (what a loop winding a stuck surface's command up makes): the
+    steady-state reconstruction lags it by the layer's time constant, the relation over each
+    sample interval (``SMODesign.equivalent_input`` with the times) does not."""
+    from smofdi import simulate_linear
+
+    _, scheme = schemes
+    design = scheme.bank[2]
+    L = loop.linear
+    rate = 0.05  # rad/s
+    run = simulate_linear(L.A, L.B, L.C, design, t_final=4.0, x0=np.zeros(6),
+                          fault=lambda t: np.array([0, rate * max(t - 1.0, 0.0), 0, 0]),
+                          eta=lambda t: np.zeros(1))
+    g = rate * np.maximum(run.t - 1.0, 0.0)
+    late = run.t >= 3.0
+    steady = design.equivalent_input(run.nu, run.e_y)[late, 0]
+    lag = np.max(np.abs(steady - g[late]))
+    assert lag > 1e-4  # the steady-state relation's lag, to remove
+    # each interval's row is the fault's mean over the interval: g at its midpoint
+    exact = design.equivalent_input(run.nu, run.e_y, run.t)[:, 0][late[:-1]]
+    middle = rate * (0.5 * (run.t[:-1] + run.t[1:]) - 1.0)[late[:-1]]
+    assert np.max(np.abs(exact - middle)) < 0.05 * lag

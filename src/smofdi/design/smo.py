@@ -165,14 +165,40 @@ class SMODesign:
             Hy=np.zeros((n, p)), C=self.C, P2=self.P2_unit, rho=self.rho, sigma=self.sigma,
             W=self.W, name=self.name)
 
-    def equivalent_input(self, nu: np.ndarray, e_y: np.ndarray) -> np.ndarray:
-        """``g_hat = W (nu - l_v e_y)`` (T, q): the reconstruction with the boundary layer's
-        linear term. Inside the layer ``e2' = l_v e2 + E2 g - nu`` (``e2 = e_y``, as
-        ``C T1^-1 = [0 I]``), so at a steady ``e2`` the equivalent injection is
-        ``E2 g = nu - l_v e2``; ``W nu`` alone lags ``g`` by ``W l_v e2`` (the bound of
-        :meth:`reconstruction_bound`). The same relation holds at a frame rate, where each
-        frame maps ``e2`` by ``e^{l_v T}`` plus the injection's share."""
-        return (np.asarray(nu) - np.asarray(e_y) @ self.lmi.lv.T) @ self.W.T
+    def equivalent_input(self, nu: np.ndarray, e_y: np.ndarray, t: np.ndarray | None = None
+                         ) -> np.ndarray:
+        """The reconstruction ``g_hat`` (q columns) from the injection and the output error.
+
+        Inside the boundary layer ``e2' = l_v e2 + E2 g - nu`` (``e2 = e_y``, as
+        ``C T1^-1 = [0 I]``). Without ``t``: at a steady ``e2``, ``E2 g = nu - l_v e2``,
+        so ``g_hat = W (nu - l_v e_y)`` (T rows); ``W nu`` alone lags ``g`` by
+        ``W l_v e2`` (the bound of :meth:`reconstruction_bound`). With the sample times
+        ``t``: the relation over each interval ``[t_k, t_k+1]`` with ``g`` constant,
+        ``e_k+1 = Phi e_k + Gamma (E2 g - nu_k)``, ``Phi = e^{l_v dt}``,
+        ``Gamma = l_v^-1 (Phi - I)``, gives ``E2 g_k = Gamma^-1 (e_k+1 - Phi e_k) + nu_k``
+        (T - 1 rows, the last sample has no successor). It is exact for the observer run by
+        frames (``nu`` held over the frame) and takes ``nu_k`` as the interval's mean of the
+        two ends in continuous time. A ramping ``g`` (a loop winding a stuck surface's
+        command up) no longer lags by the layer's time constant; the sample noise of each
+        row is larger, but it telescopes out of a mean over a window."""
+        nu = np.asarray(nu, float)
+        e_y = np.asarray(e_y, float)
+        lv = self.lmi.lv
+        if t is None:
+            return (nu - e_y @ lv.T) @ self.W.T
+        import scipy.linalg
+
+        t = np.asarray(t, float)
+        held = nu[:-1] if self.frame_rate is not None else 0.5 * (nu[:-1] + nu[1:])
+        out = np.empty((max(t.size - 1, 0), self.W.shape[0]))
+        steps = np.round(np.diff(t), 12)
+        for dt in np.unique(steps):
+            rows = np.flatnonzero(steps == dt)
+            Phi = scipy.linalg.expm(lv * dt)
+            Gamma = np.linalg.solve(lv, Phi - np.eye(lv.shape[0]))
+            jump = e_y[rows + 1] - e_y[rows] @ Phi.T
+            out[rows] = (np.linalg.solve(Gamma, jump.T).T + held[rows]) @ self.W.T
+        return out
 
     def max_step(self) -> float:
         """Largest RK4 step of the step rule, see :func:`smofdi.observers.step_limit`."""

@@ -102,11 +102,13 @@ def _fit(X: np.ndarray, y: np.ndarray, w: np.ndarray):
     return theta, std, math.sqrt(rss / max(n, 1))
 
 
-def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = None
-                   ) -> FaultEstimate:
+def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = None,
+                   values: np.ndarray | None = None) -> FaultEstimate:
     """Fit every kind's model to ``g_hat`` (1-D, over the fault window, samples with the
     sliding lost already removed) against ``u_l`` and the times ``t`` (default the sample
-    index) and classify, as the module says."""
+    index) and classify, as the module says. ``values``, another reconstruction of the same
+    samples (noisier per sample, without lag), gives the chosen kind's parameters instead;
+    the kind and the weights are ``g_hat``'s."""
     g_hat = np.asarray(g_hat, float)
     u_l = np.asarray(u_l, float)
     n = g_hat.size
@@ -132,6 +134,13 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
     # the misfit beyond the noise decides: a model that leaves only noise has none
     noise_w = noise * float(np.sqrt(np.mean(w * w)))
     kind = _classify(fits, moves, float(t[-1] - t[0]), noise_w)
+    if values is not None:  # the chosen kind's parameters from the other reconstruction
+        v = np.asarray(values, float)
+        refit = {"stuck": lambda: _fit(ones, v + u_l, w), "bias": lambda: _fit(ones, v, w),
+                 "drift": lambda: _fit(np.column_stack([ones, t - t[0]]), v, w),
+                 "ploe": lambda: _fit(u_l[:, None], v, w)}
+        if kind in refit:
+            fits[kind] = refit[kind]()
     if kind == "stuck":
         (f,), (f_std,), _ = fits["stuck"]
         return FaultEstimate("stuck", 0.0, 0.0, float(f), float(f_std), n,
@@ -170,11 +179,14 @@ def _classify(fits: dict, moves: bool, span: float, noise: float = 0.0) -> str:
         rss["ploe"] = math.inf  # no loss, or so much that the surface is as good as stuck
     (b, r), _, _ = fits["drift"]
     rise = abs(r) * span
-    if not (all(rss[k] >= EVIDENCE * rss[j] for j in ("drift",)
-                for k in ("stuck", "bias", "ploe")) and rise >= abs(b)):
-        # two parameters: only where no one-parameter kind comes near, and where the ramp
-        # rises over the window more than its offset at the start (else: a bias that the
-        # linear model's slow error tilts)
+    singles = [k for k in ("stuck", "bias", "ploe") if np.isfinite(rss[k])]
+    if not (all(rss[k] >= EVIDENCE * rss["drift"] for k in singles)
+            and all(fits[k][2] >= EVIDENCE * fits["drift"][2] for k in singles)
+            and rise >= abs(b)):
+        # two parameters: only where no one-parameter kind comes near, beyond the noise and
+        # in all (near the noise the two differ by chance), and where the ramp rises over
+        # the window more than its offset at the start (else: a bias that the linear
+        # model's slow error tilts)
         del rss["drift"]
     best = min(rss, key=rss.get)
     others = [v for k, v in rss.items() if k != best and not (best == "drift" and k == "bias")]

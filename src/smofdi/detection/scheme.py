@@ -198,6 +198,21 @@ class Diagnosis:
         }
 
 
+def _estimate(design: SMODesign, observer, result, actuator: int, column: int,
+              use: np.ndarray) -> FaultEstimate:
+    """The estimate of ``actuator`` (column ``column`` of ``design``'s unknown input) over
+    the samples ``use``: the kind from the steady-state reconstruction (smooth), its
+    parameters from the interval-exact one (:meth:`SMODesign.equivalent_input` with the
+    times, which does not lag a ramp)."""
+    t = result.t
+    steady = design.equivalent_input(observer.nu, observer.e_y)[:, column]
+    exact = np.append(design.equivalent_input(observer.nu, observer.e_y, t)[:, column],
+                      np.nan)
+    use = use & np.isfinite(exact)
+    return estimate_fault(steady[use], result.u_c[use, actuator - 1], t[use],
+                          values=exact[use])
+
+
 #: a second fault's alarm needs the first's observer's unmatched residual to step up this
 #: many times over its level one to two windows before
 SECOND_JUMP = 3.0
@@ -442,8 +457,7 @@ class FDIScheme(_Thresholded):
         held = np.linalg.norm(results[j].nu, axis=1) < s.sliding_lost * pair.rho
         use = inside & held
         lost = float(1.0 - np.count_nonzero(use) / max(np.count_nonzero(inside), 1))
-        g_hat = pair.equivalent_input(results[j].nu[use], results[j].e_y[use])[:, column]
-        estimate = estimate_fault(g_hat, result.u_c[use, j - 1], t[use])
+        estimate = _estimate(pair, results[j], result, j, column, use)
         return SecondFault(alarm, j, isolation, estimate, lost)
 
     def sliding_held(self, result, actuator: int) -> np.ndarray:
@@ -464,9 +478,8 @@ class FDIScheme(_Thresholded):
         use = inside & held
         lost = float(1.0 - np.count_nonzero(use) / max(np.count_nonzero(inside), 1))
         design = self.bank[actuator]
-        observer = result.observers[design.name]
-        g_hat = design.equivalent_input(observer.nu[use], observer.e_y[use])[:, 0]
-        return estimate_fault(g_hat, result.u_c[use, actuator - 1], t[use]), lost
+        return _estimate(design, result.observers[design.name], result, actuator, 0, use), \
+            lost
 
 
 @dataclass(frozen=True)
