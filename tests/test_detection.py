@@ -318,3 +318,23 @@ def test_isolation_under_noise_averages_the_injection_before_its_norm():
     smoothed = isolate(t, results, designs, 1.0, 0.5, smoothing=0.4)
     assert smoothed.actuator == 1 and smoothed.candidates == (1,)
     assert smoothed.confidence > 0.5
+
+
+def test_failed_single_and_pair_designs_are_both_recorded(loop, monkeypatch):
+    """A pair observer that cannot be designed is recorded beside a single one (keys of
+    both kinds in ``unavailable``); the warning names both and the scheme still builds."""
+    import smofdi.detection.scheme as scheme_module
+    from smofdi.errors import LMIError
+
+    real = scheme_module.design_smo
+
+    def failing(*args, unknown_input="actuators", **kwargs):
+        if unknown_input.startswith(("actuators:4", "actuators:1,3")):
+            raise LMIError("the solver did not converge")
+        return real(*args, unknown_input=unknown_input, **kwargs)
+
+    monkeypatch.setattr(scheme_module, "design_smo", failing)
+    with pytest.warns(UserWarning, match=r"actuator\(s\) \[\(1, 3\), 4\]"):
+        scheme = scheme_module.build_scheme(loop.linear, multiple_faults=True)
+    assert sorted(scheme.bank) == [1, 2, 3] and sorted(scheme.pairs) == [(1, 2), (2, 3)]
+    assert scheme.without_observer == (4,) and (1, 3) in scheme.unavailable

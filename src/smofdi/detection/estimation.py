@@ -78,7 +78,7 @@ class FaultEstimate:
                 "drift_rate": self.rate if self.kind == "drift" else None,
                 "drift_rate_std": self.rate_std if self.kind == "drift" else None,
                 "samples": self.samples,
-                "residuals": {k: v for k, v in self.residuals.items()}}
+                "residuals": dict(self.residuals)}
 
 
 def _fit(X: np.ndarray, y: np.ndarray, w: np.ndarray):
@@ -102,6 +102,13 @@ def _fit(X: np.ndarray, y: np.ndarray, w: np.ndarray):
     return theta, std, math.sqrt(rss / max(n, 1))
 
 
+def _models(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray) -> dict:
+    """Each kind's linear model of the table above as ``(regressors, target)``."""
+    ones = np.ones((g_hat.size, 1))
+    return {"stuck": (ones, g_hat + u_l), "bias": (ones, g_hat),
+            "drift": (np.column_stack([ones, t - t[0]]), g_hat), "ploe": (u_l[:, None], g_hat)}
+
+
 def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = None,
                    values: np.ndarray | None = None) -> FaultEstimate:
     """Fit every kind's model to ``g_hat`` (1-D, over the fault window, samples with the
@@ -115,32 +122,22 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
     if n < 3:
         return FaultEstimate("unknown", np.nan, np.inf, np.nan, np.inf, n)
     t = np.arange(n, dtype=float) if t is None else np.asarray(t, float)
-    ones = np.ones((n, 1))
     # the reconstruction's error grows with the reconstructed input (relative weights),
     # above a floor: the model's, or the noise of g_hat (from its sample-to-sample steps),
     # so that noise does not choose the weights
     noise = 1.4826 * float(np.median(np.abs(np.diff(g_hat)))) / math.sqrt(2.0)
     w = 1.0 / np.hypot(max(RECONSTRUCTION_FLOOR, 3.0 * noise),
                        RECONSTRUCTION_RELATIVE * g_hat)
-    fits = {
-        "stuck": _fit(ones, g_hat + u_l, w),
-        "bias": _fit(ones, g_hat, w),
-        "drift": _fit(np.column_stack([ones, t - t[0]]), g_hat, w),
-    }
     moves = np.std(u_l) > 1e-9
-    if moves:
-        fits["ploe"] = _fit(u_l[:, None], g_hat, w)
+    fits = {kind: _fit(X, y, w) for kind, (X, y) in _models(g_hat, u_l, t).items()
+            if moves or kind != "ploe"}
     residuals = {kind: fit[2] for kind, fit in fits.items()}
     # the misfit beyond the noise decides: a model that leaves only noise has none
     noise_w = noise * float(np.sqrt(np.mean(w * w)))
     kind = _classify(fits, moves, float(t[-1] - t[0]), noise_w)
-    if values is not None:  # the chosen kind's parameters from the other reconstruction
-        v = np.asarray(values, float)
-        refit = {"stuck": lambda: _fit(ones, v + u_l, w), "bias": lambda: _fit(ones, v, w),
-                 "drift": lambda: _fit(np.column_stack([ones, t - t[0]]), v, w),
-                 "ploe": lambda: _fit(u_l[:, None], v, w)}
-        if kind in refit:
-            fits[kind] = refit[kind]()
+    if values is not None and kind in fits:  # its parameters from the other reconstruction
+        X, y = _models(np.asarray(values, float), u_l, t)[kind]
+        fits[kind] = _fit(X, y, w)
     if kind == "stuck":
         (f,), (f_std,), _ = fits["stuck"]
         return FaultEstimate("stuck", 0.0, 0.0, float(f), float(f_std), n,
@@ -157,7 +154,7 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
         return FaultEstimate("ploe", float(1.0 + a), float(a_std), 0.0, 0.0, n,
                              residuals=residuals)
     if moves:  # the free fit, for what it tells
-        (a, b), (a_std, b_std), _ = _fit(np.column_stack([u_l, ones]), g_hat, w)
+        (a, b), (a_std, b_std), _ = _fit(np.column_stack([u_l, np.ones(n)]), g_hat, w)
         return FaultEstimate("unknown", float(1.0 + a), float(a_std), float(b), float(b_std),
                              n, residuals=residuals)
     return FaultEstimate("unknown", np.nan, np.inf, float(np.mean(g_hat)), np.inf, n,

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .residuals import moving_mean, unmatched_residual
+from .residuals import moving_mean, unmatched_injection, unmatched_residual
 
 __all__ = ["Isolation", "isolate"]
 
@@ -52,8 +52,7 @@ def isolate(t: np.ndarray, results: dict[int, object], designs: dict[int, object
     else:
         scores = {}
         for i in results:
-            o, d = results[i], designs[i]
-            vector = moving_mean(t, o.nu - o.fault_estimate @ d.E2.T, smoothing)
+            vector = moving_mean(t, unmatched_injection(results[i], designs[i]), smoothing)
             scores[i] = float(np.mean(np.linalg.norm(vector[inside], axis=1)))
     ranked = sorted(scores, key=scores.get)
     best = ranked[0]
@@ -62,4 +61,3 @@ def isolate(t: np.ndarray, results: dict[int, object], designs: dict[int, object
         else 1.0
     candidates = tuple(sorted(i for i in ranked if scores[i] <= ambiguity * r_min + 1e-15))
     return Isolation(best, float(confidence), candidates, scores)
-

@@ -8,6 +8,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..faults import ActuatorLimits
+
 __all__ = ["RunMetrics", "run_metrics", "summarise"]
 
 
@@ -74,7 +76,7 @@ def _estimated(fault, estimate) -> float:
 
 def run_metrics(faults, alarm_time: float | None, isolated: int | None = None,
                 candidates: tuple[int, ...] = (), estimate=None, trim_deflection=None,
-                position_limit: float = math.radians(20.0)) -> RunMetrics:
+                position_limit: float = ActuatorLimits().position) -> RunMetrics:
     """Score one run. ``faults`` are the scenario's faults; ``candidates`` the isolation's
     candidate set (default the isolated actuator alone); ``trim_deflection`` (m,) the trim
     deflections [rad] and ``position_limit`` the travel that absolute stuck values and

@@ -40,13 +40,17 @@ def injection_residual(observer, design) -> np.ndarray:
     return np.linalg.norm(injection_vector(observer, design), axis=1)
 
 
+def unmatched_injection(observer, design, rows=slice(None)) -> np.ndarray:
+    """``(I - E2 W) nu`` (at the samples ``rows``, default all), (T, p): the part of the
+    injection outside the span of the design's unknown inputs."""
+    return observer.nu[rows] - observer.fault_estimate[rows] @ design.E2.T
+
+
 def unmatched_residual(observer, design, rows=slice(None)) -> np.ndarray:
-    """``||(I - E2 W) nu||`` (at the samples ``rows``, default all): the part of the
-    injection outside the span of the design's unknown inputs. Small when the fault enters
+    """``||(I - E2 W) nu||`` (:func:`unmatched_injection`). Small when the fault enters
     through the design's own columns, which is what isolation by a bank of observers
     reads."""
-    return np.linalg.norm(observer.nu[rows] - observer.fault_estimate[rows] @ design.E2.T,
-                          axis=1)
+    return np.linalg.norm(unmatched_injection(observer, design, rows), axis=1)
 
 
 def output_residual(observer) -> np.ndarray:

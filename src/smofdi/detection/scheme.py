@@ -24,7 +24,7 @@ from .decision import Alarm, Threshold, calibrate_threshold, command_activity, d
 from .estimation import FaultEstimate, estimate_fault
 from .isolation import Isolation, isolate
 from .metrics import RunMetrics, run_metrics
-from .residuals import evaluate, injection_vector, moving_mean, whitened
+from .residuals import evaluate, injection_vector, moving_mean, unmatched_injection, whitened
 
 __all__ = ["DetectorSettings", "Diagnosis", "FDIScheme", "ResidualDetector", "build_scheme",
            "build_detectors", "for_sensors", "DETECTOR_BOUNDS", "LAYER_GAIN", "fault_bound"]
@@ -62,7 +62,7 @@ class DetectorSettings:
     latch : keep the first alarm only
     isolation_window : after the alarm
     estimation_window : after the alarm, at most (the window also ends where the fault
-        does, see :func:`fault_window_end`). 2 s: the linear model's reconstruction error
+        does, see :func:`fault_window_end`). 1 s: the linear model's reconstruction error
         grows as the loop winds the faulty surface's command up and the vehicle leaves
         trim (docs/model.md), and the loop's transient when a fault ends follows no fault
         model; ``inf`` takes the whole fault window
@@ -198,19 +198,34 @@ class Diagnosis:
         }
 
 
-def _estimate(design: SMODesign, observer, result, actuator: int, column: int,
-              use: np.ndarray) -> FaultEstimate:
+def sliding_held(design: SMODesign, observer, settings: DetectorSettings) -> np.ndarray:
+    """(T,) true where ``observer`` (of ``design``) keeps its injection below
+    ``settings.sliding_lost * rho`` (the reconstruction of eq. (9) holds there)."""
+    return np.linalg.norm(observer.nu, axis=1) < settings.sliding_lost * design.rho
+
+
+def window_estimate(design: SMODesign, observer, result, actuator: int, column: int,
+                    start: float, end: float, settings: DetectorSettings
+                    ) -> tuple[FaultEstimate, float]:
     """The estimate of ``actuator`` (column ``column`` of ``design``'s unknown input) over
-    the samples ``use``: the kind from the steady-state reconstruction (smooth), its
-    parameters from the interval-exact one (:meth:`SMODesign.equivalent_input` with the
-    times, which does not lag a ramp)."""
+    ``[start, end]``, without the samples in which the sliding was lost, and the fraction
+    of the window they make. The kind comes from the steady-state reconstruction (smooth),
+    its parameters from the interval-exact one (:meth:`SMODesign.equivalent_input` with the
+    times, which does not lag a ramp), both over the window only."""
     t = result.t
-    steady = design.equivalent_input(observer.nu, observer.e_y)[:, column]
-    exact = np.append(design.equivalent_input(observer.nu, observer.e_y, t)[:, column],
-                      np.nan)
-    use = use & np.isfinite(exact)
-    return estimate_fault(steady[use], result.u_c[use, actuator - 1], t[use],
-                          values=exact[use])
+    inside = (t >= start) & (t <= end)
+    use = inside & sliding_held(design, observer, settings)
+    lost = float(1.0 - np.count_nonzero(use) / max(np.count_nonzero(inside), 1))
+    rows = np.flatnonzero(use)
+    rows = rows[rows < t.size - 1]  # the interval relation needs the next sample
+    if rows.size == 0:
+        return estimate_fault(np.zeros(0), np.zeros(0)), lost
+    span = slice(rows[0], rows[-1] + 2)
+    nu, e_y = observer.nu[span], observer.e_y[span]
+    local = rows - rows[0]
+    steady = design.equivalent_input(nu, e_y)[local, column]
+    exact = design.equivalent_input(nu, e_y, t[span])[local, column]
+    return estimate_fault(steady, result.u_c[rows, actuator - 1], t[rows], values=exact), lost
 
 
 #: a second fault's alarm needs the first's observer's unmatched residual to step up this
@@ -231,8 +246,7 @@ def fault_window_end(t, residual, threshold, start: float, clear_time: float) ->
     firsts = np.concatenate([[k[0]], k[breaks + 1]])
     lasts = np.concatenate([k[breaks], [k[-1]]])
     for first, last in zip(firsts, lasts, strict=True):
-        if t[last] - t[first] >= clear_time or (last == t.size - 1 and first > 0
-                                                 and t[last] - t[first] >= clear_time):
+        if t[last] - t[first] >= clear_time:
             return float(t[first])
     return float(t[-1])
 
@@ -369,7 +383,7 @@ class FDIScheme(_Thresholded):
         s = self.settings
         t = result.t
         residual, threshold, alarms = self.alarms(result)
-        isolation = estimate = lost = None
+        isolation = estimate = lost = second = None
         if alarms and self.bank:
             start = alarms[0].time
             results = {i: result.observers[d.name] for i, d in self.bank.items()}
@@ -384,11 +398,9 @@ class FDIScheme(_Thresholded):
                 if second is not None:
                     end = min(end, second.alarm.onset)
                 estimate, lost = self.estimate(result, i, start, end)
-                return Diagnosis(t, residual, threshold, alarms, isolation, estimate,
-                                 self.without_observer, lost, result.u_trim,
-                                 self.position_limit, second)
         return Diagnosis(t, residual, threshold, alarms, isolation, estimate,
-                         self.without_observer, lost, result.u_trim, self.position_limit)
+                         self.without_observer, lost, result.u_trim, self.position_limit,
+                         second)
 
     @property
     def _smoothing(self) -> float | None:
@@ -427,8 +439,7 @@ class FDIScheme(_Thresholded):
         t = result.t
         design = self.bank[first]
         observer = result.observers[design.name]
-        unmatched = observer.nu - observer.fault_estimate @ design.E2.T
-        evaluated = self._evaluated(t, unmatched)
+        evaluated = self._evaluated(t, unmatched_injection(observer, design))
         pairs = {j: self.pairs[tuple(sorted((first, j)))] for j in self.bank
                  if j != first and tuple(sorted((first, j))) in self.pairs}
         if not pairs:
@@ -452,34 +463,23 @@ class FDIScheme(_Thresholded):
         if j is None:
             return None
         pair = pairs[j]
-        column = pair.unknown_input.actuators.index(j)
-        inside = (t >= alarm.time) & (t <= alarm.time + s.estimation_window)
-        held = np.linalg.norm(results[j].nu, axis=1) < s.sliding_lost * pair.rho
-        use = inside & held
-        lost = float(1.0 - np.count_nonzero(use) / max(np.count_nonzero(inside), 1))
-        estimate = _estimate(pair, results[j], result, j, column, use)
+        estimate, lost = window_estimate(pair, results[j], result, j,
+                                         pair.unknown_input.actuators.index(j), alarm.time,
+                                         alarm.time + s.estimation_window, s)
         return SecondFault(alarm, j, isolation, estimate, lost)
 
     def sliding_held(self, result, actuator: int) -> np.ndarray:
-        """(T,) true where the bank observer of ``actuator`` keeps its injection below
-        ``settings.sliding_lost * rho`` (the reconstruction of eq. (9) holds there)."""
+        """(T,) :func:`sliding_held` of the bank observer of ``actuator``."""
         design = self.bank[actuator]
-        nu = result.observers[design.name].nu
-        return np.linalg.norm(nu, axis=1) < self.settings.sliding_lost * design.rho
+        return sliding_held(design, result.observers[design.name], self.settings)
 
     def estimate(self, result, actuator: int, start: float, end: float
                  ) -> tuple[FaultEstimate, float]:
-        """The fault estimate of ``actuator`` over ``[start, end]`` from its bank observer,
-        without the samples in which the sliding was lost, and the fraction of the window
-        they make."""
-        t = result.t
-        inside = (t >= start) & (t <= end)
-        held = self.sliding_held(result, actuator)
-        use = inside & held
-        lost = float(1.0 - np.count_nonzero(use) / max(np.count_nonzero(inside), 1))
+        """The fault estimate of ``actuator`` over ``[start, end]`` from its bank observer
+        (:func:`window_estimate`) and the fraction of the window without sliding."""
         design = self.bank[actuator]
-        return _estimate(design, result.observers[design.name], result, actuator, 0, use), \
-            lost
+        return window_estimate(design, result.observers[design.name], result, actuator, 0,
+                               start, end, self.settings)
 
 
 @dataclass(frozen=True)
@@ -571,31 +571,29 @@ def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = No
                           bounds={"tau": tau, **given}, **options)
 
     detector = design(detector_input or _choose_detector_input(A, B, C, D), "smo")
-    bank, unavailable = {}, {}
-    for i in range(1, B.shape[1] + 1):
+    unavailable: dict = {}
+
+    def hypothesis(actuators: tuple[int, ...], into: dict, key) -> None:
+        """The observer of ``actuators`` (with eta where feasible) into ``into[key]``, or
+        why there is none into ``unavailable[key]``: the actuators are not isolable."""
+        columns = ",".join(map(str, actuators))
         reasons = []
-        for candidate in (f"actuators:{i}+uncertainty", f"actuators:{i}"):
+        for candidate in (f"actuators:{columns}+uncertainty", f"actuators:{columns}"):
             try:
-                bank[i] = design(candidate, f"smo_{i}")
-                break
-            except (ValueError, LMIError) as exc:  # recorded: the actuator is not isolable
+                into[key] = design(candidate, "smo_" + "_".join(map(str, actuators)))
+                return
+            except (ValueError, LMIError) as exc:
                 reasons.append(f"{candidate}: {' '.join(str(exc).split())}")
-        else:
-            unavailable[i] = "; ".join(reasons)
-    pairs = {}
+        unavailable[key] = "; ".join(reasons)
+
+    bank, pairs = {}, {}
+    for i in range(1, B.shape[1] + 1):
+        hypothesis((i,), bank, i)
     if multiple_faults:
-        for i, j in itertools.combinations(sorted(bank), 2):
-            reasons = []
-            for candidate in (f"actuators:{i},{j}+uncertainty", f"actuators:{i},{j}"):
-                try:
-                    pairs[(i, j)] = design(candidate, f"smo_{i}_{j}")
-                    break
-                except (ValueError, LMIError) as exc:
-                    reasons.append(f"{candidate}: {' '.join(str(exc).split())}")
-            else:
-                unavailable[(i, j)] = "; ".join(reasons)
+        for pair in itertools.combinations(sorted(bank), 2):
+            hypothesis(pair, pairs, pair)
     if unavailable:
-        warnings.warn(f"no isolation observer for actuator(s) {sorted(unavailable)}: "
+        warnings.warn(f"no isolation observer for actuator(s) {sorted(unavailable, key=str)}: "
                       f"{unavailable}", stacklevel=2)
     return FDIScheme(detector, bank, settings or for_sensors(sensors), unavailable=unavailable,
                      position_limit=float(position_limit), pairs=pairs)

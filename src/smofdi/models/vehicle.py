@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -91,8 +92,6 @@ def _inertia(table: dict, mass: float, where: str) -> dict[str, float]:
 
 
 def _tails(table: dict, where: str) -> Tails:
-    import math
-
     check_keys(table, f"{where} [tails]", {"configuration"}, {"cant_deg", "root_station"})
     configuration = table["configuration"]
     if configuration not in TAIL_CONFIGURATIONS:
@@ -119,8 +118,6 @@ def _tails(table: dict, where: str) -> Tails:
 
 def load_vehicle(name_or_path: str | Path = "winged-cone") -> Vehicle:
     """Load a vehicle file: a shipped name (``"winged-cone"``) or a path to a TOML file."""
-    import math
-
     data, origin = read_toml(name_or_path, "vehicles")
     check_keys(data, origin, {"name", "source", "vehicle", "cruise", "environment"},
                {"description", "actuators", "tails"})
