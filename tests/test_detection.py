@@ -338,3 +338,14 @@ def test_failed_single_and_pair_designs_are_both_recorded(loop, monkeypatch):
         scheme = scheme_module.build_scheme(loop.linear, multiple_faults=True)
     assert sorted(scheme.bank) == [1, 2, 3] and sorted(scheme.pairs) == [(1, 2), (2, 3)]
     assert scheme.without_observer == (4,) and (1, 3) in scheme.unavailable
+
+
+def test_range_max_is_the_maximum_of_each_slice():
+    from smofdi.detection.residuals import range_max
+
+    rng = np.random.default_rng(5)
+    values = rng.normal(size=200)
+    starts = rng.integers(0, 200, 50)
+    stops = np.minimum(starts + rng.integers(0, 20, 50), 200)
+    expected = [np.max(values[a:b]) if b > a else np.inf for a, b in zip(starts, stops, strict=True)]
+    np.testing.assert_array_equal(range_max(values, starts, stops), expected)

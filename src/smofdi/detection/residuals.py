@@ -78,6 +78,24 @@ def _window_means(t, values, window, out):  # pragma: no cover - compiled
             out[i, c] = (area[i, c] - area[start, c]) / span if span > 0 else values[i, c]
 
 
+@numba.njit(cache=True, nogil=True)
+def _range_max(values, starts, stops, out):  # pragma: no cover - compiled
+    for i in range(starts.shape[0]):
+        top = -np.inf if stops[i] > starts[i] else np.inf
+        for j in range(starts[i], stops[i]):
+            if values[j] > top:
+                top = values[j]
+        out[i] = top
+
+
+def range_max(values: np.ndarray, starts: np.ndarray, stops: np.ndarray) -> np.ndarray:
+    """``out[i] = max(values[starts[i]:stops[i]])`` (``inf`` for an empty range), compiled."""
+    out = np.empty(len(starts))
+    _range_max(np.ascontiguousarray(values, dtype=float), np.asarray(starts, np.int64),
+               np.asarray(stops, np.int64), out)
+    return out
+
+
 def _window_sums(t, values, window):
     """Time-weighted mean of ``values`` (T,) or (T, k) over ``[t - window, t]``, compiled
     (it releases the GIL, so campaign threads diagnose in parallel)."""

@@ -24,7 +24,14 @@ from .decision import Alarm, Threshold, calibrate_threshold, command_activity, d
 from .estimation import FaultEstimate, estimate_fault
 from .isolation import Isolation, isolate
 from .metrics import RunMetrics, run_metrics
-from .residuals import evaluate, injection_vector, moving_mean, unmatched_injection, whitened
+from .residuals import (
+    evaluate,
+    injection_vector,
+    moving_mean,
+    range_max,
+    unmatched_injection,
+    whitened,
+)
 
 __all__ = ["DetectorSettings", "Diagnosis", "FDIScheme", "ResidualDetector", "build_scheme",
            "build_detectors", "for_sensors", "DETECTOR_BOUNDS", "LAYER_GAIN", "fault_bound"]
@@ -447,8 +454,7 @@ class FDIScheme(_Thresholded):
         lag = 2.0 * s.window
         k0 = np.searchsorted(t, t - 2.0 * lag)
         k1 = np.searchsorted(t, t - lag)
-        before = np.array([np.max(evaluated[a:b]) if b > a else np.inf
-                           for a, b in zip(k0, k1, strict=True)])
+        before = range_max(evaluated, k0, k1)
         jump = evaluated > SECOND_JUMP * before
         stepped = np.where(jump & (t - 2.0 * lag >= start), threshold, np.inf)
         alarms = decide(t, evaluated, stepped, residual=f"{design.name}.unmatched",
