@@ -19,7 +19,9 @@ STAGES = [
     {"simulation"},
     {"closed_loop"},
     {"detection"},
+    {"schedule"},
     {"campaigns"},
+    {"envelope"},
     {"paper"},
     {"cli", "__main__"},
 ]

@@ -77,7 +77,15 @@ def test_paper_writes_every_figure_report_and_audit(paper_output):
         assert np.std(image[..., :3]) > 0.05, name
     assert "## 5b. Under sensor noise, sampled at 100 Hz" in text
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 2 * len(FIGURES) + len(noisy)
+    assert html.count("data:image/png;base64,") == 2 * len(FIGURES) + len(noisy) + 1
+    # the trajectory section: the single-point scheme alarms without a fault, the
+    # scheduled one does not, and isolates the stuck rudder
+    assert "## 5c. Along a trajectory" in text
+    flown = json.loads((out / "results.json").read_text())["trajectory"]
+    assert flown["single-point"]["fault-free"]["detected"]
+    assert not flown["scheduled"]["fault-free"]["detected"]
+    assert flown["scheduled"]["faulty"]["isolated_actuators"] == [3]
+    assert 12.0 <= flown["scheduled"]["faulty"]["detection_time"] <= 12.3
     # the audit written is the one computed from the printed matrices, entry by entry
     audit = json.loads((out / "audit.json").read_text())
     computed = audit_published(load_linear_system("paper-linear"))
@@ -92,7 +100,7 @@ def test_paper_writes_every_figure_report_and_audit(paper_output):
 def test_paper_results_hold_for_every_case(paper_output):
     out, _ = paper_output
     results = json.loads((out / "results.json").read_text())
-    assert set(results) == {"own", "own-sensors", "paper-linear"}
+    assert set(results) == {"own", "own-sensors", "paper-linear", "trajectory"}
     own = results["own"]
     assert own["no_fault"]["detected"] is False and own["no_fault"]["status"] == "completed"
     for i in (1, 2, 3, 4):

@@ -149,6 +149,15 @@ def _vector(size: int):
     return parse
 
 
+def _trajectory(text: str):
+    from .models.trajectory import parse_trajectory
+
+    try:
+        return parse_trajectory(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _fault(text: str):
     from .faults import parse_fault
 
@@ -221,6 +230,32 @@ def build_parser() -> argparse.ArgumentParser:
                     "detection probability, false alarms, delay, isolation and estimation.")
     _add_campaign_source(compare_parser)
     _add_output_options(compare_parser, quiet=True)
+    envelope_parser = sub.add_parser(
+        "envelope", help="the single-point and the scheduled scheme across Mach x altitude",
+        description="Fly fault-free and stuck-fault runs at every point of a Mach x altitude "
+                    "map and along three trajectories, with the scheme designed at the design "
+                    "point and with the scheduled (TS-fuzzy) one; write heatmaps (PNG), "
+                    "envelope.json and envelope.html into OUT.")
+    envelope_parser.add_argument("--out", required=True, help="output folder")
+    envelope_parser.add_argument("--mach", type=_span, default=(10.0, 18.0, 0.5),
+                                 metavar="FIRST:LAST:STEP", help="the map's Mach numbers "
+                                 "(10:18:0.5)")
+    envelope_parser.add_argument("--altitude", type=_span, default=(28000.0, 38000.0, 1250.0),
+                                 metavar="FIRST:LAST:STEP", help="the map's altitudes in m "
+                                 "(28000:38000:1250)")
+    envelope_parser.add_argument("--runs", type=_integer(1), default=4,
+                                 help="fault-free runs per point and scheme (4), besides one "
+                                      "stuck fault per actuator")
+    envelope_parser.add_argument("--calibration-runs", type=_integer(2), default=40,
+                                 help="fault-free flights that calibrate each scheme (40)")
+    envelope_parser.add_argument("--noise", type=_vector(4), default=None,
+                                 metavar="S1,S2,S3,S4", help="sensor noise std per output "
+                                 "(rad/s, rad/s, rad/s, rad; default none)")
+    envelope_parser.add_argument("--frame-rate", type=_positive_float, default=100.0,
+                                 metavar="HZ", help="the flight computer's frame rate (100)")
+    envelope_parser.add_argument("--seed", type=_seed, default=DEFAULT_SEED,
+                                 help=f"seed of every draw ({DEFAULT_SEED})")
+    _add_output_options(envelope_parser, quiet=True)
     design_parser = sub.add_parser(
         "design", help="sliding mode observer design (Section 3)",
         description="Design the sliding mode observer: conditions, T1, LMIs (13)-(14), gains.")
@@ -269,7 +304,7 @@ def _add_campaign_source(parser: argparse.ArgumentParser) -> None:
     """FILE | --example NAME, --out, --runs, --workers: shared by campaign and compare."""
     parser.add_argument("file", nargs="?", help="campaign TOML file")
     parser.add_argument("--example", help="a shipped campaign instead of FILE: paper, "
-                        "realistic, benchmark, sizes, sizes_ploe, two_faults")
+                        "realistic, benchmark, sizes, sizes_ploe, two_faults, trajectory")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--runs", type=_integer(1), help="cap the number of runs")
     parser.add_argument("--workers", type=_integer(1),
@@ -322,6 +357,46 @@ def _compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def _span(text: str) -> tuple[float, float, float]:
+    try:
+        first, last, step = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: write FIRST:LAST:STEP, e.g. 10:18:0.5") \
+            from None
+    if not (math.isfinite(first) and math.isfinite(last) and step > 0 and last >= first):
+        raise argparse.ArgumentTypeError(f"{text!r}: needs LAST >= FIRST and STEP > 0")
+    return first, last, step
+
+
+@command("envelope")
+def _envelope(args: argparse.Namespace) -> int:
+    from .envelope import EnvelopeSettings, envelope_map
+    from .simulation import Sensors
+
+    def values(span):
+        first, last, step = span
+        count = int(math.floor((last - first) / step + 1e-9)) + 1
+        return tuple(first + step * i for i in range(count))
+
+    settings = EnvelopeSettings(
+        mach=values(args.mach), altitude=values(args.altitude), runs=args.runs,
+        calibration_runs=args.calibration_runs, seed=args.seed,
+        sensors=Sensors(noise_std=args.noise, frame_rate=args.frame_rate))
+    say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr))
+    report = envelope_map(args.out, settings, progress=say)
+    rows = [["scheme", "points", "with false alarms", "worst delay [s]", "lowest isolation"]]
+    for name, summary in report["summary"].items():
+        delay = summary["worst_detection_delay"]
+        rows.append([name, str(summary["points_flown"]),
+                     str(summary["points_with_false_alarms"]),
+                     "-" if delay is None else f"{delay:.3g}",
+                     f"{summary['lowest_isolation_rate']:.3g}"])
+    _emit(args, {"out": str(args.out), "summary": report["summary"],
+                 "thresholds": report["thresholds"], "elapsed_s": report["elapsed_s"]},
+          _table("envelope map", rows) + f"\nwritten to {args.out}")
+    return 0
+
+
 @command("design")
 def _design(args: argparse.Namespace) -> int:
     from .design.smo import design_smo
@@ -365,6 +440,14 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
                        help="drop the paper's eta = 0.01 sin t")
     group.add_argument("--maneuver", default="none", choices=("none", "doublet", "sines"),
                        help="attitude commands tracked by the LQR loop (excitation for PLOE)")
+    group.add_argument("--trajectory", type=_trajectory, default=None, metavar="T:MACH:ALT,...",
+                       help="fly Mach(t) and altitude(t) through these breakpoints (time s, "
+                            "Mach, altitude m; linear between, held after the last); the "
+                            "threshold is calibrated on the same trajectory")
+    group.add_argument("--scheduled", action="store_true",
+                       help="schedule trim, LQR and the observer bank over the envelope "
+                            "grid (a TS-fuzzy SMO bank run by frames; 100 Hz noise-free "
+                            "sampled sensors unless --frame-rate/--noise say otherwise)")
     group.add_argument("--calibration-runs", type=_integer(1), default=40,
                        help="fault-free runs that calibrate the detection threshold (40)")
     group.add_argument("--multiple-faults", action="store_true",
@@ -421,10 +504,15 @@ def _scenario_from_args(args: argparse.Namespace):
             raise ValueError(f"fault on actuator {fault.actuator} starts at {fault.start} s, "
                              f"after the end of the run ({args.duration} s)")
     uncertainty = Uncertainty.none() if args.no_uncertainty else Uncertainty()
+    sensors = sensors_from_args(args)
+    if args.scheduled and sensors is None:
+        from .simulation import Sensors
+
+        sensors = Sensors(frame_rate=100.0)  # a scheduled flight computer runs by frames
     return Scenario(duration=args.duration, dt=args.dt, faults=faults, initial_state=args.x0,
                     uncertainty=uncertainty, maneuver=args.maneuver, method=args.method,
-                    output_dt=args.output_dt, sensors=sensors_from_args(args),
-                    seed=_streams(args.seed)[1])
+                    output_dt=args.output_dt, sensors=sensors,
+                    seed=_streams(args.seed)[1], trajectory=args.trajectory)
 
 
 @command("simulate")
@@ -433,13 +521,24 @@ def _simulate(args: argparse.Namespace) -> int:
     from .detection.calibration import calibrated_scheme
 
     scenario = _scenario_from_args(args)
-    loop = closed_loop(model_from_args(args))
+    model = model_from_args(args)
+    if scenario.trajectory is not None:
+        scenario.trajectory.check(model.aero, model.condition.atmosphere)
+    loop = closed_loop(model)
+    scheme = None
+    if args.scheduled:
+        from .schedule import scheduled_scheme_for
+
+        scheme = scheduled_scheme_for(model, scenario.trajectory, args.duration,
+                                      sensors=scenario.sensors,
+                                      multiple_faults=args.multiple_faults)
     scheme, simulator = calibrated_scheme(loop, runs=args.calibration_runs,
                                           rng=_streams(args.seed)[0],
                                           maneuver=args.maneuver, duration=args.duration,
                                           uncertainty=scenario.uncertainty,
                                           sensors=scenario.sensors,
-                                          multiple_faults=args.multiple_faults)
+                                          multiple_faults=args.multiple_faults,
+                                          scheme=scheme, trajectory=scenario.trajectory)
     result = simulator.run(scenario)
     diagnosis = scheme.diagnose(result)
     payload = {
@@ -456,6 +555,8 @@ def _simulate(args: argparse.Namespace) -> int:
         "noise_std": list(scenario.sensors.noise_std) if scenario.sensors and
         scenario.sensors.noise_std else None,
         "observer": scenario.sensors.observer if scenario.sensors else "continuous",
+        "trajectory": scenario.trajectory.to_dict()["points"] if scenario.trajectory else None,
+        "scheduled": bool(args.scheduled),
         **diagnosis.to_dict(scenario.faults),
     }
     if args.plot:

@@ -42,7 +42,12 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
             progress: bool = False) -> pd.DataFrame:
     """Run the campaign's first ``runs`` draws through every detector; one row per
     (run, detector). Writes ``comparison.csv``, ``comparison.json`` and ``report.html`` when
-    ``out`` is given."""
+    ``out`` is given. The observers are designed at the model's flight condition: a
+    scheduled campaign (``[trajectory] scheduled = true``) is refused."""
+    if config.scheduled:
+        raise ValueError("smofdi compare designs every observer at the model's flight "
+                         "condition; for a scheduled campaign ([trajectory] scheduled = "
+                         "true) run smofdi campaign, or set scheduled = false")
     loop = closed_loop(HSVModel.build(config.vehicle, config.aero))
     detectors = build_detectors(loop.linear, config.sigma, baselines, sensors=config.sensors,
                                 position_limit=loop.position_limit)

@@ -11,6 +11,10 @@ Validated on load, before any run starts; every error names the key::
     [sensors]       noise_std (4, or 1 for all), frame_rate, bias (4), quantization (4),
                     delay, observer ("discrete" or "continuous"); without the table the
                     paper's ideal continuous measurement
+    [trajectory]    points = [[t, mach, altitude], ...] (a single point: a fixed condition),
+                    mach_offset = [a, b], altitude_offset = [a, b] (each run's trajectory
+                    shifted by a uniform draw), scheduled (true: the TS-fuzzy scheduled
+                    scheme of smofdi.schedule, which needs [sensors] with a frame rate)
 """
 
 from __future__ import annotations
@@ -61,7 +65,20 @@ class CampaignConfig:
     eta_amplitude: tuple[float, float] = (0.01, 0.01)
     mass_scale: tuple[float, float] = (1.0, 1.0)
     sensor_options: tuple[tuple[str, object], ...] = ()
+    trajectory_points: tuple[tuple[float, float, float], ...] | None = None
+    mach_offset: tuple[float, float] = (0.0, 0.0)
+    altitude_offset: tuple[float, float] = (0.0, 0.0)
+    scheduled: bool = False
     source: str = field(default="", compare=False)
+
+    @functools.cached_property
+    def trajectory(self):
+        """The nominal :class:`~smofdi.models.Trajectory` (``None``: the model's point)."""
+        if self.trajectory_points is None:
+            return None
+        from ..models.trajectory import Trajectory
+
+        return Trajectory.from_rows(self.trajectory_points)
 
     @functools.cached_property
     def sensors(self) -> Sensors | None:
@@ -249,10 +266,37 @@ def _sensors_table(t: dict, source: str, duration: float) -> dict:
     return {"sensor_options": tuple(sorted(options.items()))}
 
 
+def _trajectory_table(t: dict, source: str) -> dict:
+    check_keys(t, f"{source} [trajectory]", {"points"},
+               {"mach_offset", "altitude_offset", "scheduled"})
+    from ..models.trajectory import Trajectory
+
+    points = t["points"]
+    if not isinstance(points, list) or not points or not all(isinstance(p, list)
+                                                              for p in points):
+        raise ConfigError("[trajectory] points: expected a list of [time s, Mach, altitude m] "
+                          "rows, e.g. [[0, 14, 33528], [20, 16, 33528]]")
+    try:
+        trajectory = Trajectory.from_rows(points)
+    except ValueError as exc:
+        raise ConfigError(f"[trajectory] points: {exc}") from None
+    kw: dict = {"trajectory_points": tuple(zip(trajectory.time, trajectory.mach,
+                                               trajectory.altitude, strict=True))}
+    for key in ("mach_offset", "altitude_offset"):
+        if key in t:
+            kw[key] = _range(t[key], f"[trajectory] {key}")
+    if "scheduled" in t:
+        if not isinstance(t["scheduled"], bool):
+            raise ConfigError("[trajectory] scheduled: expected true (trim, LQR and observers "
+                              "scheduled over the envelope grid) or false (the design point's)")
+        kw["scheduled"] = t["scheduled"]
+    return kw
+
+
 def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
     """Validate a parsed campaign file, table by table."""
     check_keys(data, source, {"campaign", "faults"},
-               {"model", "detector", "dispersion", "sensors"})
+               {"model", "detector", "dispersion", "sensors", "trajectory"})
     kw = _campaign_table(data["campaign"], source)
     kw.update(_model_table(data.get("model", {}), source))
     kw.update(_detector_table(data.get("detector", {}), source))
@@ -260,6 +304,13 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
     kw.update(_dispersion_table(data.get("dispersion", {}), source))
     if "sensors" in data:
         kw.update(_sensors_table(data["sensors"], source, kw.get("duration", 20.0)))
+    if "trajectory" in data:
+        kw.update(_trajectory_table(data["trajectory"], source))
+        options = kw.get("sensor_options")
+        if kw.get("scheduled") and (not options or not Sensors(**dict(options)).discrete):
+            raise ConfigError("[trajectory] scheduled = true runs the flight computer by "
+                              "frames: add a [sensors] table with a frame_rate (e.g. "
+                              "frame_rate = 100; noise_std may be left out for ideal sensors)")
     return CampaignConfig(**kw, source=source)
 
 

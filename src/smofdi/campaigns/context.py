@@ -45,11 +45,25 @@ _THRESHOLDS: dict = {}
 def _design(config: CampaignConfig) -> CampaignContext:
     key = _digest(config)
     if key not in _DESIGNS:
-        loop = closed_loop(HSVModel.build(config.vehicle, config.aero))
-        scheme = build_scheme(loop.linear, sigma=config.sigma, sensors=config.sensors,
-                              position_limit=loop.position_limit,
-                              multiple_faults=config.multiple_faults)
-        _DESIGNS[key] = CampaignContext(loop, scheme, loop.simulator(observers=scheme.observers()))
+        model = HSVModel.build(config.vehicle, config.aero)
+        if config.trajectory is not None:
+            for dm in config.mach_offset:
+                for dh in config.altitude_offset:
+                    config.trajectory.shifted(dm, dh).check(model.aero,
+                                                            model.condition.atmosphere)
+        loop = closed_loop(model)
+        if config.scheduled:
+            from ..schedule import scheduled_scheme_for
+
+            scheme = scheduled_scheme_for(
+                model, config.trajectory, config.duration, sensors=config.sensors,
+                multiple_faults=config.multiple_faults, mach_offset=config.mach_offset,
+                altitude_offset=config.altitude_offset, sigma=config.sigma)
+        else:
+            scheme = build_scheme(loop.linear, sigma=config.sigma, sensors=config.sensors,
+                                  position_limit=loop.position_limit,
+                                  multiple_faults=config.multiple_faults)
+        _DESIGNS[key] = CampaignContext(loop, scheme, scheme.simulator_for(loop))
     return _DESIGNS[key]
 
 

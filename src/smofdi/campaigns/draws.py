@@ -51,6 +51,9 @@ def draw_run(config: CampaignConfig, run: int, fault_free: bool = False) -> dict
     spec["eta_amplitude"] = float(rng.uniform(*config.eta_amplitude))
     spec["mass_scale"] = float(rng.uniform(*config.mass_scale))
     spec["noise_seed"] = int(rng.integers(2**31))
+    if config.trajectory is not None:  # drawn last: the other draws stay those of no trajectory
+        spec["mach_offset"] = float(rng.uniform(*config.mach_offset))
+        spec["altitude_offset"] = float(rng.uniform(*config.altitude_offset))
     return spec
 
 
@@ -79,7 +82,11 @@ def scenario_for(config: CampaignConfig, spec: dict) -> Scenario:
         else:
             faults.append(FAULT_KINDS[kind](actuator, start, end, value=size))
     faults = tuple(faults)
-    return Scenario(duration=config.duration, dt=config.dt, faults=faults,
+    trajectory = config.trajectory
+    if trajectory is not None:
+        trajectory = trajectory.shifted(spec.get("mach_offset", 0.0),
+                                        spec.get("altitude_offset", 0.0))
+    return Scenario(duration=config.duration, dt=config.dt, faults=faults, trajectory=trajectory,
                     initial_state=tuple(spec[f"x0_{j}"] for j in range(6)),
                     uncertainty=Uncertainty((spec["eta_amplitude"],), (1.0,), (0.0,)),
                     sensors=config.sensors, seed=spec["noise_seed"],

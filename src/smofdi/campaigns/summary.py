@@ -198,7 +198,13 @@ def write_summary(frame: pd.DataFrame, folder: str | Path, config=None) -> dict:
         summary["conditions"] = {
             "campaign": config.name, "maneuver": config.maneuver, "duration": config.duration,
             "sensors": sensors.to_dict() if sensors is not None
-            else "ideal continuous measurement (the paper's)"}
+            else "ideal continuous measurement (the paper's)",
+            "trajectory": ("the model's fixed flight condition" if config.trajectory is None
+                           else {**config.trajectory.to_dict(),
+                                 "mach_offset": list(config.mach_offset),
+                                 "altitude_offset": list(config.altitude_offset)}),
+            "scheme": "scheduled over the envelope grid (TS-fuzzy SMO bank)"
+            if config.scheduled else "designed at the model's flight condition"}
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     figures = _figures(frame, summary)
     for name, data in figures.items():

@@ -31,9 +31,9 @@ def random_initial_state(rng: np.random.Generator, spread=INITIAL_SPREAD
 def calibration_scenarios(runs: int, rng: np.random.Generator, *, duration: float = 20.0,
                           dt: float = 0.01, maneuver: str = "none",
                           uncertainty: Uncertainty | None = None, spread=INITIAL_SPREAD,
-                          sensors=None) -> list[Scenario]:
+                          sensors=None, trajectory=None) -> list[Scenario]:
     """``runs`` fault-free scenarios with random initial states (and, with ``sensors``,
-    noise seeds) drawn from ``rng``."""
+    noise seeds) drawn from ``rng``, flying ``trajectory`` (``None``: the fixed point)."""
     if runs < 1:
         raise ValueError(f"calibration needs at least one run, got {runs}")
     uncertainty = uncertainty or Uncertainty()
@@ -43,7 +43,7 @@ def calibration_scenarios(runs: int, rng: np.random.Generator, *, duration: floa
         seed = int(rng.integers(2**31)) if sensors is not None else 0
         scenarios.append(Scenario(duration=duration, dt=dt, initial_state=x0,
                                   uncertainty=uncertainty, maneuver=maneuver,
-                                  sensors=sensors, seed=seed))
+                                  sensors=sensors, seed=seed, trajectory=trajectory))
     return scenarios
 
 
@@ -60,19 +60,21 @@ def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver: st
                       duration: float = 20.0, uncertainty: Uncertainty | None = None,
                       false_alarm_rate: float = 0.01, margin: float = 2.0, scheme=None,
                       dt: float = 0.01, spread=INITIAL_SPREAD, sensors=None,
-                      multiple_faults: bool = False):
+                      multiple_faults: bool = False, trajectory=None):
     """The FDI scheme of ``loop`` (a :class:`smofdi.closed_loop.ClosedLoop`), its threshold
-    calibrated on ``runs`` fault-free flights with ``sensors``, and the simulator that
-    carries its observers. With sensors that run the observers by frames the scheme is
-    designed for that frame rate; with ``multiple_faults`` the bank has pair observers
-    (a second fault on another actuator, :meth:`FDIScheme.second_fault`)."""
+    calibrated on ``runs`` fault-free flights with ``sensors`` (along ``trajectory``, when
+    given), and the simulator that carries its observers. With sensors that run the
+    observers by frames the scheme is designed for that frame rate; with
+    ``multiple_faults`` the bank has pair observers (a second fault on another actuator,
+    :meth:`FDIScheme.second_fault`). A :class:`smofdi.schedule.ScheduledScheme` given as
+    ``scheme`` flies with its own scheduled simulator."""
     scheme = scheme or build_scheme(loop.linear, sensors=sensors,
                                     position_limit=loop.position_limit,
                                     multiple_faults=multiple_faults)
-    simulator = loop.simulator(observers=scheme.observers())
+    simulator = scheme.simulator_for(loop)
     scenarios = calibration_scenarios(runs, rng, duration=duration, dt=dt, maneuver=maneuver,
                                       uncertainty=uncertainty, spread=spread,
-                                      sensors=sensors)
+                                      sensors=sensors, trajectory=trajectory)
     calibrated = calibrate({"scheme": scheme}, simulator, scenarios,
                            false_alarm_rate=false_alarm_rate, margin=margin)
     return calibrated["scheme"], simulator

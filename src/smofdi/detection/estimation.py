@@ -102,22 +102,27 @@ def _fit(X: np.ndarray, y: np.ndarray, w: np.ndarray):
     return theta, std, math.sqrt(rss / max(n, 1))
 
 
-def _models(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray) -> dict:
-    """Each kind's linear model of the table above as ``(regressors, target)``."""
+def _models(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray, motion=0.0) -> dict:
+    """Each kind's linear model of the table above as ``(regressors, target)``; ``motion``
+    the operating point's own change since the window's start (a scheduled trim), which a
+    stuck surface does not follow."""
     ones = np.ones((g_hat.size, 1))
-    return {"stuck": (ones, g_hat + u_l), "bias": (ones, g_hat),
+    return {"stuck": (ones, g_hat + u_l + motion), "bias": (ones, g_hat),
             "drift": (np.column_stack([ones, t - t[0]]), g_hat), "ploe": (u_l[:, None], g_hat)}
 
 
 def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = None,
-                   values: np.ndarray | None = None) -> FaultEstimate:
+                   values: np.ndarray | None = None, motion=None) -> FaultEstimate:
     """Fit every kind's model to ``g_hat`` (1-D, over the fault window, samples with the
     sliding lost already removed) against ``u_l`` and the times ``t`` (default the sample
     index) and classify, as the module says. ``values``, another reconstruction of the same
     samples (noisier per sample, without lag), gives the chosen kind's parameters instead;
-    the kind and the weights are ``g_hat``'s."""
+    the kind and the weights are ``g_hat``'s. ``motion`` (per sample, default none): the
+    change of the operating point's deflection since the window's start along a scheduled
+    trajectory; the stuck value is then relative to the operating point at the start."""
     g_hat = np.asarray(g_hat, float)
     u_l = np.asarray(u_l, float)
+    motion = 0.0 if motion is None else np.asarray(motion, float)
     n = g_hat.size
     if n < 3:
         return FaultEstimate("unknown", np.nan, np.inf, np.nan, np.inf, n)
@@ -129,14 +134,14 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
     w = 1.0 / np.hypot(max(RECONSTRUCTION_FLOOR, 3.0 * noise),
                        RECONSTRUCTION_RELATIVE * g_hat)
     moves = np.std(u_l) > 1e-9
-    fits = {kind: _fit(X, y, w) for kind, (X, y) in _models(g_hat, u_l, t).items()
+    fits = {kind: _fit(X, y, w) for kind, (X, y) in _models(g_hat, u_l, t, motion).items()
             if moves or kind != "ploe"}
     residuals = {kind: fit[2] for kind, fit in fits.items()}
     # the misfit beyond the noise decides: a model that leaves only noise has none
     noise_w = noise * float(np.sqrt(np.mean(w * w)))
     kind = _classify(fits, moves, float(t[-1] - t[0]), noise_w)
     if values is not None and kind in fits:  # its parameters from the other reconstruction
-        X, y = _models(np.asarray(values, float), u_l, t)[kind]
+        X, y = _models(np.asarray(values, float), u_l, t, motion)[kind]
         fits[kind] = _fit(X, y, w)
     if kind == "stuck":
         (f,), (f_std,), _ = fits["stuck"]

@@ -232,7 +232,11 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
     local = rows - rows[0]
     steady = design.equivalent_input(nu, e_y)[local, column]
     exact = design.equivalent_input(nu, e_y, t[span])[local, column]
-    return estimate_fault(steady, result.u_c[rows, actuator - 1], t[rows], values=exact), lost
+    track = result.u_op_track
+    motion = (None if track is None
+              else track[rows, actuator - 1] - track[rows[0], actuator - 1])
+    return estimate_fault(steady, result.u_c[rows, actuator - 1], t[rows], values=exact,
+                          motion=motion), lost
 
 
 #: a second fault's alarm needs the first's observer's unmatched residual to step up this
@@ -385,11 +389,19 @@ class FDIScheme(_Thresholded):
     def residual_vector(self, result) -> np.ndarray:
         return injection_vector(result.observers[self.detector.name], self.detector)
 
+    def simulator_for(self, loop):
+        """The simulator of ``loop`` (a :class:`smofdi.closed_loop.ClosedLoop`) carrying
+        this scheme's observers."""
+        return loop.simulator(observers=self.observers())
+
     def diagnose(self, result) -> Diagnosis:
         """Detect, isolate and estimate from one simulation result."""
+        return self._diagnosis(result, *self.alarms(result))
+
+    def _diagnosis(self, result, residual, threshold, alarms) -> Diagnosis:
+        """Isolate and estimate after the detector's ``alarms``."""
         s = self.settings
         t = result.t
-        residual, threshold, alarms = self.alarms(result)
         isolation = estimate = lost = second = None
         if alarms and self.bank:
             start = alarms[0].time

@@ -60,8 +60,11 @@ PAPER_C = np.hstack([np.eye(4), np.zeros((4, 2))])
 PAPER_D = np.array([[0.0], [0.0], [0.0], [0.1], [0.0], [0.0]])
 
 # Layout of the parameter vector of the compiled right-hand side.
-P_MASS, P_JXX, P_JYY, P_JZZ, P_V, P_QS, P_QSL, P_G, P_MACH, P_GYRO = range(10)
-N_PARAMS = 10
+# P_RATE scales the rates in the coefficients' monomials: the winged-cone's rate damping
+# enters as p b / 2V, compiled at the model's speed; at another speed V' the table stays and
+# the rates are scaled by V / V' (1 for a set without speed dependence).
+P_MASS, P_JXX, P_JYY, P_JZZ, P_V, P_QS, P_QSL, P_G, P_MACH, P_GYRO, P_RATE = range(11)
+N_PARAMS = 11
 
 
 @dataclass(frozen=True)
@@ -118,9 +121,9 @@ def hsv_rhs(x, u, params, table, scratch, out):  # pragma: no cover
     v[4] = u[1]
     v[5] = u[2]
     v[6] = u[3]
-    v[7] = wx
-    v[8] = wy
-    v[9] = wz
+    v[7] = wx * params[P_RATE]
+    v[8] = wy * params[P_RATE]
+    v[9] = wz * params[P_RATE]
     evaluate_terms(v, table, scratch.terms, c)  # eq. (3)
     mass = params[P_MASS]
     jxx, jyy, jzz = params[P_JXX], params[P_JYY], params[P_JZZ]
@@ -234,6 +237,7 @@ class HSVModel:
         params[P_G] = gravity
         params[P_MACH] = mach
         params[P_GYRO] = 1.0 if euler_terms == "paper" else -1.0
+        params[P_RATE] = 1.0
         params.setflags(write=False)
         return cls(vehicle, aero, condition, euler_terms, table, params, table.at_mach(mach))
 
@@ -281,6 +285,29 @@ class HSVModel:
         params.setflags(write=False)
         return replace(self, vehicle=vehicle, condition=replace(c, gravity=gravity),
                        params=params)
+
+    def parameters_at(self, mach, altitude) -> np.ndarray:
+        """The parameter vector of :func:`hsv_rhs` at other flight conditions, ``(k, 11)``
+        for ``k`` Mach numbers and altitudes [m], for this model's coefficient table (the
+        table with Mach free, :attr:`table`): speed ``V = Ma a(H)``, ``q S``, ``q S L``, the
+        gravity of eq. (2), the Mach number and the rate scale (:data:`P_RATE`). The model's
+        own condition gives :attr:`params` (to rounding)."""
+        mach = np.atleast_1d(np.asarray(mach, float))
+        altitude = np.broadcast_to(np.asarray(altitude, float), mach.shape)
+        v = self.vehicle
+        out = np.repeat(self.params[None, :], mach.size, axis=0)
+        speed_dependent = self.aero.format != "paper"
+        for k, (m, h) in enumerate(zip(mach, altitude, strict=True)):
+            air = evaluate_atmosphere(self.condition.atmosphere, float(h))
+            velocity = m * air.speed_of_sound
+            q = 0.5 * air.density * velocity**2
+            out[k, P_V] = velocity
+            out[k, P_QS] = q * v.S
+            out[k, P_QSL] = q * v.S * v.L
+            out[k, P_G] = v.mass * v.g0 * (v.r0 / (v.r0 + h)) ** 2  # eq. (2)
+            out[k, P_MACH] = m
+            out[k, P_RATE] = self.condition.velocity / velocity if speed_dependent else 1.0
+        return out
 
     # ------------------------------------------------------------------ evaluation
     def rhs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ from ..models.linear_system import load_linear_system
 from .audit import audit_published, entry
 from .figures import write_figures
 from .section4 import CASES, ESTIMATION_INITIAL_STATE, PAPER_INITIAL_STATE, ModelStudy, run_study
+from .trajectory import run_trajectory_study, trajectory_figure, trajectory_section
 
 __all__ = ["reproduce", "qualitative_claims"]
 
@@ -370,7 +371,7 @@ def _figure_sections(figures: dict) -> str:
 """
 
 
-def _markdown(studies, audit, claims, figures, duration) -> str:
+def _markdown(studies, audit, claims, figures, duration, trajectory=None) -> str:
     """The report: one function per section, in the order of the paper's Section 4."""
     own, paper = studies["own"], studies["paper-linear"]
     noisy = studies.get("own-sensors")
@@ -383,6 +384,7 @@ Sliding mode observer fault detection for a hypersonic vehicle, run by `smofdi p
                 f"## 4. Sliding mode observers\n\n{_design_section(own)}\n",
                 _results_section(own),
                 _noise_section(own, noisy) if noisy is not None else "",
+                trajectory_section(trajectory, figures["trajectory"]) if trajectory else "",
                 _paper_linear_section(paper),
                 _verdict_sections(audit + claims), _figure_sections(figures)]
     return "\n".join(sections)
@@ -414,7 +416,11 @@ def reproduce(out: str | Path = "smofdi-paper", *, duration: float = 20.0,
     folder.mkdir(parents=True, exist_ok=True)
     studies = run_study(duration=duration, calibration_runs=calibration_runs, seed=seed,
                         quiet=quiet)
+    trajectory = run_trajectory_study(studies["own"].loop, calibration_runs=calibration_runs,
+                                      seed=seed)
+    trajectory_figure(trajectory, folder / "trajectory_schemes.png")
     figures = {"own": write_figures(studies["own"], folder),
+               "trajectory": "trajectory_schemes.png",
                "own-sensors": write_figures(studies["own-sensors"], folder / "own-sensors",
                                             cases=NOISY_FIGURES),
                "paper-linear": write_figures(studies["paper-linear"], folder / "paper-linear")}
@@ -422,8 +428,9 @@ def reproduce(out: str | Path = "smofdi-paper", *, duration: float = 20.0,
     claims = qualitative_claims(studies)
     (folder / "audit.json").write_text(json.dumps(audit + claims, indent=2))
     results = {name: study.table() for name, study in studies.items()}
+    results["trajectory"] = trajectory.table()
     (folder / "results.json").write_text(json.dumps(results, indent=2, default=float))
-    text = _markdown(studies, audit, claims, figures, duration)
+    text = _markdown(studies, audit, claims, figures, duration, trajectory)
     (folder / "report.md").write_text(text)
     (folder / "report.html").write_text(_html(text, folder))
     return {"folder": str(folder), "figures": figures, "audit": str(folder / "audit.json"),

@@ -26,6 +26,7 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
+from numba import types
 from numba.extending import overload
 
 from ..faults import KIND_BIAS, KIND_DRIFT, KIND_HARDOVER, KIND_OSCILLATORY, KIND_PLOE, KIND_STUCK
@@ -268,7 +269,7 @@ def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank
         signals.uc[i] = uc[i]
     derivative = mode != SIGNALS
     if derivative:
-        plant_derivative(plant, ws.plant, s[:n], u_abs, ws.xdot)  # eq. (1)
+        plant_derivative(plant, ws.plant, t, s[:n], u_abs, ws.xdot)  # eq. (1)
         unc = scenario.uncertainty
         eta = ws.eta
         for k in range(h):  # uncertainty eta of eq. (4)
@@ -294,6 +295,106 @@ def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
+def _shift_states(sc, bank, loop, frames, delta):  # pragma: no cover
+    """Re-express the observers' states, the last measurements and the last command about an
+    operating point moved by ``delta = (dx, du)``."""
+    n, m, p = loop.x_op.shape[0], loop.u_op.shape[0], loop.C.shape[0]
+    C = loop.C
+    offset = 0
+    for o in range(bank.nz.shape[0]):
+        for r in range(bank.nz[o]):
+            acc = 0.0
+            for i in range(n):
+                acc += sc.shift[o, r, i] * delta[i]
+            frames.z[offset + r] -= acc
+        offset += bank.nz[o]
+    for r in range(p):
+        acc = 0.0
+        for i in range(n):
+            acc += C[r, i] * delta[i]
+        frames.y_prev[r] -= acc
+        for slot in range(frames.ring.shape[0]):
+            frames.ring[slot, r] -= acc
+    for i in range(m):
+        frames.u_prev[i] -= delta[n + i]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _blend1(target, w, stack, v, first):  # pragma: no cover
+    """``target (=|+=) w stack[v]`` (``=`` on the ``first`` corner); element loops."""
+    for a in range(target.shape[0]):
+        target[a] = w * stack[v, a] + (0.0 if first else target[a])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _blend2(target, w, stack, v, first):  # pragma: no cover
+    for a in range(target.shape[0]):
+        for b in range(target.shape[1]):
+            target[a, b] = w * stack[v, a, b] + (0.0 if first else target[a, b])
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _blend3(target, w, stack, v, first):  # pragma: no cover
+    for a in range(target.shape[0]):
+        for b in range(target.shape[1]):
+            for c in range(target.shape[2]):
+                target[a, b, c] = w * stack[v, a, b, c] + (0.0 if first else target[a, b, c])
+
+
+def apply_schedule(schedule, j, loop, frames):  # pragma: no cover - compiled only
+    """Blend the scheduled flight computer's frame ``j`` (compiled code only)."""
+    raise NotImplementedError("apply_schedule runs inside compiled code")
+
+
+@overload(apply_schedule)
+def _apply_schedule(schedule, j, loop, frames):  # pragma: no cover - compiled only
+    """For a :class:`~smofdi.simulation.records.ScheduleRecord`: the operating point, gain
+    and discrete-time observers of frame ``j`` as the weighted sum over its vertices,
+    written into the run's own loop and bank records. The observers work in deviations
+    from the operating point, so when it moves by ``(dx, du)`` their states, the last
+    measurements and the last command are re-expressed about the new one (``z -= Hz^+ dx``,
+    ``y -= C dx``, ``u -= du``) before the update. ``None``: nothing (compiled away)."""
+    if schedule is None or isinstance(schedule, types.NoneType):
+        def nothing(schedule, j, loop, frames):
+            return None
+        return nothing
+
+    def blend(schedule, j, loop, frames):
+        sc, bank = schedule, frames.bank
+        vertex, weight, delta = sc.vertex, sc.weight, sc.delta
+        x_op, u_op, K = loop.x_op, loop.u_op, loop.K
+        n, m = x_op.shape[0], u_op.shape[0]
+        for i in range(n):  # the trim table's operating point at this frame
+            delta[i] = sc.x_op[j, i] - x_op[i]
+            x_op[i] = sc.x_op[j, i]
+        for i in range(m):
+            delta[n + i] = sc.u_op[j, i] - u_op[i]
+            u_op[i] = sc.u_op[j, i]
+        if j > 0:  # about the new operating point
+            _shift_states(sc, bank, loop, frames, delta)
+        corners = vertex.shape[1]
+        same = j > 0
+        for q in range(corners):
+            if same and (vertex[j, q] != vertex[j - 1, q] or weight[j, q] != weight[j - 1, q]):
+                same = False
+        if same:  # the blend of the last frame
+            return None
+        for q in range(corners):  # corner by corner: contiguous passes over each matrix
+            w, v, first = weight[j, q], vertex[j, q], q == 0
+            _blend2(K, w, sc.K, v, first)
+            _blend3(bank.F, w, sc.F, v, first)
+            _blend3(bank.Bu, w, sc.Bu, v, first)
+            _blend3(bank.Ky, w, sc.Ky, v, first)
+            _blend3(bank.Gn, w, sc.Gn, v, first)
+            _blend3(frames.Ky1, w, sc.Ky1, v, first)
+            _blend3(bank.P2, w, sc.P2, v, first)
+            _blend1(bank.rho, w, sc.rho, v, first)
+            _blend1(bank.sigma, w, sc.sigma, v, first)
+        return None
+    return blend
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
 def frame_update(j, t, s, exo, loop, scenario, actuators, frames, ws, signals):  # pragma: no cover
     """Frame ``j`` of the flight computer at time ``t`` (plant state ``s``): sample the
     sensors (bias, noise, quantisation, delay), advance every discrete-time observer to this
@@ -306,6 +407,7 @@ def frame_update(j, t, s, exo, loop, scenario, actuators, frames, ws, signals): 
     samples (first-order hold): ``z_j = Phi z_{j-1} + Gu u_{j-1} + Gy0 y_{j-1} + Gy1 y_j +
     Gn nu_{j-1}`` (see :func:`smofdi.observers.discrete.discretise`).
     """
+    apply_schedule(frames.schedule, j, loop, frames)  # a scheduled flight computer
     x_op, u_op, K, C = loop.x_op, loop.u_op, loop.K, loop.C
     n, m, p = x_op.shape[0], u_op.shape[0], C.shape[0]
     xt, xref, y = ws.xt, ws.xref, frames.y

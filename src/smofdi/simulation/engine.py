@@ -29,15 +29,24 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..faults import ActuatorLimits, Fault
+from ..faults import ActuatorLimits, Fault, Stuck
 from ..models.aero import TermTable
-from ..models.hsv import INPUT_NAMES, PAPER_C, PAPER_D, STATE_NAMES, HSVModel
+from ..models.hsv import (
+    INPUT_NAMES,
+    N_STATES,
+    PAPER_C,
+    PAPER_D,
+    STATE_NAMES,
+    HSVModel,
+    hsv_rhs,
+    rhs_scratch,
+)
 from ..models.trim import TrimPoint
 from ..observers.discrete import discretise, layer_radius
 from ..observers.form import Observer, ObserverForm, step_limit
 from ..validation import as_matrix
 from .core import STATUS_DIVERGED, integrate, method_record
-from .plants import HSVPlant, plant_scratch
+from .plants import HSVPlant, TrajectoryHSVPlant, plant_scratch
 from .records import (
     ActuatorRecord,
     ExogenousRecord,
@@ -221,6 +230,8 @@ class ClosedLoopRunner(BatchRunner):
     and give the plain-Python dynamics for :meth:`run_reference`."""
 
     packed: PackedLoop
+    #: a scheduled flight computer (see :class:`Simulator`); none here
+    schedule = None
     #: what a divergence message says of the bound
     bound_text: str = "the divergence bound"
 
@@ -239,6 +250,12 @@ class ClosedLoopRunner(BatchRunner):
         """Plain-Python plant derivative at absolute state ``x`` and input ``u`` (for
         :meth:`run_reference`)."""
         raise NotImplementedError
+
+    def dynamics_of(self, scenario: Scenario) -> Callable:
+        """The plain-Python plant derivative ``(t, x, u)`` of a run of ``scenario``."""
+        if scenario.trajectory is not None:
+            raise ValueError("this plant has no flight condition to follow")
+        return self.dynamics
 
     # ------------------------------------------------------------------ preparation
     def check(self, scenario: Scenario) -> None:
@@ -267,14 +284,15 @@ class ClosedLoopRunner(BatchRunner):
                 raise ValueError(f"manoeuvre state {component.state!r} unknown; states: "
                                  f"{pk.state_names}")
 
-    def initial_state(self, scenario: Scenario, z0=None) -> np.ndarray:
-        """Plant at the operating point + the scenario's deviation; actuators at rest;
-        observers from the first measurement (``x_hat(0) = C^+ y(0)``: measured states known,
-        the others at the operating point) unless ``z0`` gives their states."""
+    def initial_state(self, scenario: Scenario, z0=None, x_op=None) -> np.ndarray:
+        """Plant at the operating point (``x_op``, default the loop's) + the scenario's
+        deviation; actuators at rest; observers from the first measurement (``x_hat(0) =
+        C^+ y(0)``: measured states known, the others at the operating point) unless ``z0``
+        gives their states."""
         pk = self.packed
         deviation = (np.zeros(pk.n) if scenario.initial_state is None
                      else np.asarray(scenario.initial_state, float))
-        parts = [pk.loop.x_op + deviation]
+        parts = [(pk.loop.x_op if x_op is None else x_op) + deviation]
         if pk.actuated:
             parts.append(np.zeros(pk.m))
         if z0 is None:  # (z0=() leaves the observers out: they run by frames)
@@ -310,35 +328,57 @@ class ClosedLoopRunner(BatchRunner):
         self.check(scenario)
         pk = self.packed
         method = tableau(scenario.method)
+        plant = self.run_plant(scenario)
         sampled = scenario.sensors is not None and scenario.sensors.discrete
+        if self.schedule is not None and not sampled:
+            raise ValueError("a scheduled flight computer runs by frames: give the scenario "
+                             "sensors that sample at a frame rate (Sensors(frame_rate=100), "
+                             "--frame-rate 100), noise-free or not")
         # the observers' step rule binds only observers integrated with the plant
         t_grid, restarts, frame_at = scenario.layout(
             self.max_step if step_rule and not sampled else math.inf)
         if scenario.output_dt is not None and not method.dense:
             raise ValueError(f"method {scenario.method!r} has no dense output: record on the "
                              f"step grid (record_every) or use method='dop853'")
+        loop = pk.loop
         if sampled:
             frames, t_out, sample_times = self._frames(scenario, frame_at, z0)
-            s0 = self.initial_state(scenario, z0=())
+            if frames.schedule is not None:  # the run's own operating point, gain and bank
+                loop = self.schedule.loop_record(pk.loop, frames.schedule)
+            s0 = self.initial_state(scenario, z0=(), x_op=loop.x_op)
             noise, bank = np.zeros((0, pk.p)), None
         else:
             frames = None
             t_out = sample_times = np.ascontiguousarray(scenario.output_times(t_grid))
             s0 = self.initial_state(scenario, z0)
             noise, bank = self.noise(scenario, t_grid), pk.bank
+        trim = (loop.x_op.copy(), loop.u_op.copy())  # at t = 0 (a schedule moves it)
         grid = GridRecord(t_grid, restarts, t_out, noise, s0)
         record = ScenarioRecord(
-            fault_record_of(scenario.faults), reference_record(scenario.maneuver, pk.state_names),
+            fault_record_of(self.run_faults(scenario)),
+            reference_record(scenario.maneuver, pk.state_names),
             uncertainty_record(scenario.uncertainty),
             self._exogenous(exogenous, t_grid, sample_times, method) if exogenous else
             no_exogenous(2 * pk.m + pk.h))
         no = len(pk.forms)
-        bufs = _buffers(pk, no, s0.size, method)
+        bufs = _buffers(pk, plant, no, s0.size, method)
         out = outputs(t_out.size, pk.n, pk.m, pk.p, no)
         status, recorded, t_end = _integrate(
-            (pk.plant, pk.loop, record, pk.actuators, bank, frames, grid,
+            (plant, loop, record, pk.actuators, bank, frames, grid,
              method_record(scenario.method), bufs, out))
-        return self.result(scenario, out, recorded, status == STATUS_DIVERGED, t_end)
+        return self.result(scenario, out, recorded, status == STATUS_DIVERGED, t_end, trim)
+
+    def run_faults(self, scenario: Scenario) -> tuple[Fault, ...]:
+        """The faults as the loop applies them (the scenario's)."""
+        return scenario.faults
+
+    def run_plant(self, scenario: Scenario) -> tuple:
+        """The plant record of a run: the packed one (a plant with a flight condition
+        overrides this to follow the scenario's trajectory)."""
+        if scenario.trajectory is not None:
+            raise ValueError("this plant has no flight condition to follow: a trajectory "
+                             "needs the nonlinear HSV (smofdi.simulation.Simulator)")
+        return self.packed.plant
 
     def discrete_observers(self, period: float):
         """The observers discretised at the frame ``period`` (:mod:`smofdi.observers.discrete`)
@@ -392,6 +432,11 @@ class ClosedLoopRunner(BatchRunner):
             kernel_array(sensors.channel("quantization", pk.p)),
             e((sensors.delay + 1, pk.p)), bank, Ky1, kernel_array(z), kernel_array(Z0),
             e(max(z.size, 1)), e(pk.p), e(pk.p), e((len(forms), pk.p)), e(pk.m), e(pk.m))
+        if self.schedule is not None:  # a scheduled flight computer: its own bank copy
+            frames = frames._replace(
+                bank=bank._replace(**{k: getattr(bank, k).copy() for k in _BLENDED}),
+                Ky1=Ky1.copy(),
+                schedule=self.schedule.record(scenario, frame_times, sensors.period, self))
         return frames, np.ascontiguousarray(frame_times[record]), frame_times
 
     def _exogenous(self, exogenous: Exogenous, t_grid, t_out, method: Tableau
@@ -409,9 +454,12 @@ class ClosedLoopRunner(BatchRunner):
 
         return ExogenousRecord(table(stage_times), table(t_out))
 
-    def result(self, scenario: Scenario, out, recorded: int, diverged: bool, t_end: float
-               ) -> SimulationResult:
-        """A :class:`SimulationResult` from the loop's outputs (first ``recorded`` samples)."""
+    def result(self, scenario: Scenario, out, recorded: int, diverged: bool, t_end: float,
+               trim=None) -> SimulationResult:
+        """A :class:`SimulationResult` from the loop's outputs (first ``recorded`` samples);
+        ``trim = (x_op, u_op)`` the operating point at t = 0 (default the loop's)."""
+        x_trim, u_trim = (self.packed.loop.x_op, self.packed.loop.u_op) if trim is None \
+            else trim
         r = slice(0, recorded)
         t = out.t[r]
         observers = {}
@@ -431,10 +479,10 @@ class ClosedLoopRunner(BatchRunner):
             message = f"state left the bound ({self.bound_text}) at t = {t_end:.4g} s"
         else:
             status, message = Status.COMPLETED, ""
-        return SimulationResult(t, out.x[r], self.packed.loop.x_op, out.y[r], out.uc[r],
+        return SimulationResult(t, out.x[r], x_trim, out.y[r], out.uc[r],
                                 out.u[r], active, observers, status, message, float(t_end),
                                 scenario, self.packed.state_names, self.packed.input_names,
-                                self.packed.loop.u_op)
+                                u_trim)
 
     def failed(self, scenario: Scenario, exc: BaseException) -> SimulationResult:
         pk = self.packed
@@ -455,6 +503,8 @@ class ClosedLoopRunner(BatchRunner):
 
 
 _ENTRY_POINTS: dict = {}
+#: the bank's arrays a schedule blends (each scheduled run has its own copies)
+_BLENDED = ("F", "Bu", "Ky", "Gn", "P2", "rho", "sigma")
 
 
 def _integrate(args: tuple):
@@ -470,7 +520,8 @@ def _integrate(args: tuple):
     compiled entry point of the specialisation it chose.
     """
     plant, bank, frames, method = args[0], args[4], args[5], args[7]
-    key = (type(plant), bank is None, frames is None, type(method))
+    key = (type(plant), bank is None, frames is None,
+           frames is None or frames.schedule is None, type(method))
     entry = _ENTRY_POINTS.get(key)
     if entry is not None:
         return entry(*args)
@@ -512,16 +563,17 @@ def uncertainty_record(uncertainty: Uncertainty) -> UncertaintyRecord:
 _THREAD = threading.local()
 
 
-def _buffers(pk: PackedLoop, observers: int, ns: int, method: Tableau):
-    """This thread's loop buffers for these sizes (the loop overwrites them each run)."""
+def _buffers(pk: PackedLoop, plant, observers: int, ns: int, method: Tableau):
+    """This thread's loop buffers for these sizes and plant kind (the loop overwrites them
+    each run)."""
     cache = getattr(_THREAD, "buffers", None)
     if cache is None:
         cache = _THREAD.buffers = {}
-    key = (type(pk.plant), pk.n, pk.m, pk.p, pk.h, observers, ns, method.A.shape[0],
+    key = (type(plant), pk.n, pk.m, pk.p, pk.h, observers, ns, method.A.shape[0],
            method.P.shape[1])
     if key not in cache:
         cache[key] = buffers(pk.n, pk.m, pk.p, pk.h, observers, ns, method.A.shape[0],
-                             method.P.shape[1], plant_scratch(pk.plant))
+                             method.P.shape[1], plant_scratch(plant))
     return cache[key]
 
 
@@ -548,6 +600,13 @@ class Simulator(ClosedLoopRunner):
     observers : tuple of Observer
     limits : ActuatorLimits
     bound : (6,) ndarray  divergence bound on the deviation from trim
+    schedule : a :class:`smofdi.schedule.FlightSchedule` (the flight computer's trim, gain
+        and observers blended over an envelope grid, by frames) or ``None``
+
+    A scenario with a ``trajectory`` flies it: the plant's speed, dynamic pressure, gravity
+    and Mach number follow the trajectory (:class:`~smofdi.simulation.plants.
+    TrajectoryHSVPlant`, tabulated every :data:`TRAJECTORY_STEP` s); the flight computer
+    stays at its design point unless it is scheduled.
     """
 
     model: HSVModel
@@ -558,6 +617,7 @@ class Simulator(ClosedLoopRunner):
     observers: tuple = ()
     limits: ActuatorLimits = field(default_factory=ActuatorLimits)
     bound: np.ndarray = field(default_factory=lambda: DEFAULT_BOUND.copy())
+    schedule: object = None
     packed: PackedLoop = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -594,3 +654,91 @@ class Simulator(ClosedLoopRunner):
 
     def dynamics(self, t, x, u):
         return self.model.dynamics(t, x, u)
+
+    def check(self, scenario: Scenario) -> None:
+        super().check(scenario)
+        if scenario.trajectory is not None:
+            scenario.trajectory.check(self.model.aero, self.model.condition.atmosphere)
+
+    def run_faults(self, scenario: Scenario) -> tuple[Fault, ...]:
+        """Along a trajectory the trim moves, so a stuck value given from the trim holds the
+        surface at that value from the trim of the flight condition at the fault's onset
+        (the plant's own trim there, whatever the flight computer's operating point)."""
+        if scenario.trajectory is None:
+            return scenario.faults
+        faults = []
+        for fault in scenario.faults:
+            if isinstance(fault, Stuck) and not fault.absolute:
+                mach, altitude = scenario.trajectory.at(fault.start)
+                trim = trim_at(self.model, float(mach), float(altitude))
+                fault = replace(fault, absolute=True,
+                                value=fault.value + float(trim.u[fault.actuator - 1]))
+            faults.append(fault)
+        return tuple(faults)
+
+    def run_plant(self, scenario: Scenario) -> tuple:
+        if scenario.trajectory is None:
+            return self.packed.plant
+        return trajectory_plant(self.model, scenario.trajectory, scenario.duration)
+
+    def dynamics_of(self, scenario: Scenario) -> Callable:
+        """Along a trajectory, eq. (1) with the parameters computed at each ``t`` itself
+        (not the loop's interpolated table)."""
+        if scenario.trajectory is None:
+            return self.dynamics
+        model, trajectory = self.model, scenario.trajectory
+        table = model.table.grouped
+        scratch = rhs_scratch(table)
+
+        def dynamics(t, x, u):
+            mach, altitude = trajectory.at(t)
+            out = np.empty(N_STATES)
+            hsv_rhs(np.asarray(x, float), np.asarray(u, float),
+                    model.parameters_at(mach, altitude)[0], table, scratch, out)
+            return out
+        return dynamics
+
+
+#: [s] spacing of the parameter table of a plant flying a trajectory
+TRAJECTORY_STEP = 0.02
+
+
+_TRAJECTORY_PLANTS: dict = {}
+_TRIMS: dict = {}
+
+
+def trim_at(model: HSVModel, mach: float, altitude: float) -> TrimPoint:
+    """The trim of ``model``'s vehicle at ``(mach, altitude)`` (computed once per model and
+    condition)."""
+    key = (id(model.table), model.params.tobytes(), round(mach, 12), round(altitude, 9))
+    if key not in _TRIMS:
+        if len(_TRIMS) >= 1024:
+            _TRIMS.pop(next(iter(_TRIMS)))
+        if (mach, altitude) == (model.condition.mach, model.condition.altitude):
+            local = model
+        else:
+            local = model.with_condition(mach=mach, altitude=altitude)
+        _TRIMS[key] = local.trim()
+    return _TRIMS[key]
+
+
+def _trajectory_table(model: HSVModel, trajectory, duration: float) -> TrajectoryHSVPlant:
+    count = int(math.ceil(duration / TRAJECTORY_STEP)) + 1
+    mach, altitude = trajectory.at(np.arange(count) * TRAJECTORY_STEP)
+    t = model.table.grouped
+    return TrajectoryHSVPlant(
+        kernel_array(model.parameters_at(mach, altitude)), 0.0, TRAJECTORY_STEP,
+        TermTable(kernel_array(t.poly), kernel_array(t.degree_count, np.int64),
+                  kernel_array(t.index, np.int64)))
+
+
+def trajectory_plant(model: HSVModel, trajectory, duration: float) -> TrajectoryHSVPlant:
+    """The compiled record of ``model`` flying ``trajectory`` for ``duration`` s (built once
+    per model, trajectory and duration: campaign runs share a few)."""
+    key = (id(model.table), model.params.tobytes(), trajectory, float(duration))
+    plant = _TRAJECTORY_PLANTS.get(key)
+    if plant is None:
+        if len(_TRAJECTORY_PLANTS) >= 256:
+            _TRAJECTORY_PLANTS.pop(next(iter(_TRAJECTORY_PLANTS)))
+        plant = _TRAJECTORY_PLANTS[key] = _trajectory_table(model, trajectory, float(duration))
+    return plant

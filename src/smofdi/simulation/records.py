@@ -19,7 +19,8 @@ from ..faults import fault_arrays
 
 __all__ = [
     "LoopRecord", "ActuatorRecord", "FaultRecord", "ReferenceRecord", "UncertaintyRecord",
-    "ExogenousRecord", "ScenarioRecord", "GridRecord", "FrameRecord", "ObserverBank", "SparseRows",
+    "ExogenousRecord", "ScenarioRecord", "GridRecord", "FrameRecord", "ScheduleRecord",
+    "ObserverBank", "SparseRows",
     "sparse_rows", "Workspace", "Signals",
     "Outputs", "Buffers", "kernel_array", "pack_observers", "fault_record", "signals",
     "outputs", "buffers", "no_exogenous",
@@ -121,6 +122,36 @@ class GridRecord(NamedTuple):
     s0: np.ndarray
 
 
+class ScheduleRecord(NamedTuple):
+    """A scheduled flight computer (:func:`smofdi.simulation.core.apply_schedule`): at frame
+    ``j`` the operating point, the LQR gain and the discrete-time observers are the blend
+    ``sum_q weight[j, q] M[vertex[j, q]]`` of their values at the grid vertices (a
+    TS-fuzzy blend; four vertices of a Mach x altitude cell, weights summing to one).
+
+    vertex, weight (frames, 4)   x_op (V, n), u_op (V, m), K (V, m, n): the vertices' trims
+    and gains   F, Bu, Ky, Gn, Ky1 (V, observers, nz, .), P2 (V, observers, p, p), rho,
+    sigma (V, observers): the vertices' discretised observers, as in :class:`FrameRecord`
+    shift (observers, nz, n): the map from a change of the operating point to the change of
+    each observer's state (``Hz^+``)   delta (n + m,): scratch
+    """
+
+    vertex: np.ndarray
+    weight: np.ndarray
+    x_op: np.ndarray
+    u_op: np.ndarray
+    K: np.ndarray
+    F: np.ndarray
+    Bu: np.ndarray
+    Ky: np.ndarray
+    Gn: np.ndarray
+    Ky1: np.ndarray
+    P2: np.ndarray
+    rho: np.ndarray
+    sigma: np.ndarray
+    shift: np.ndarray
+    delta: np.ndarray
+
+
 class FrameRecord(NamedTuple):
     """The flight computer of a sampled-data run (:func:`smofdi.simulation.core.frame_update`).
 
@@ -133,6 +164,7 @@ class FrameRecord(NamedTuple):
     new measurement   z, znew (nz total): the observers' states, ``z + Z0 y_0`` at the first
     frame (Z0 (nz total, p): the maps from the first measurement, zero when z(0) is given)
     y, y_prev, nu (observers, p), u_prev, hold (m,): this and the last frame's signals
+    schedule: a :class:`ScheduleRecord` (a scheduled flight computer) or ``None``
     """
 
     at: np.ndarray
@@ -150,6 +182,7 @@ class FrameRecord(NamedTuple):
     nu: np.ndarray
     u_prev: np.ndarray
     hold: np.ndarray
+    schedule: object = None
 
 
 class SparseRows(NamedTuple):

@@ -54,6 +54,7 @@ class ReferenceLoop:
         self.grid = runner.grid(scenario)
         self.noise = runner.noise(scenario, self.grid)
         self.n_act = pk.m if pk.actuated else 0
+        self.dynamics = runner.dynamics_of(scenario)
 
     def reference_state(self, t: float) -> np.ndarray:
         pk = self.packed
@@ -97,7 +98,7 @@ class ReferenceLoop:
         unc = self.scenario.uncertainty
         u_l, u_abs, y, uc = self.signals(t, tm, s)
         eta = np.array(unc.amplitude) * np.sin(np.array(unc.frequency) * t + np.array(unc.phase))
-        parts = [self.runner.dynamics(t, s[:pk.n], u_abs) + pk.loop.D @ eta]
+        parts = [self.dynamics(t, s[:pk.n], u_abs) + pk.loop.D @ eta]
         if self.n_act:
             a = s[pk.n:pk.n + self.n_act]
             parts.append(np.clip((uc - a) / act.time_constant, -act.rate, act.rate))

@@ -60,6 +60,8 @@ class SimulationResult:
     scenario : the Scenario that was run
     state_names, input_names : names of the plant's states and inputs
     u_trim : (m,) or None  the operating point's inputs (trim deflections, absolute)
+    u_op_track : (T, m) or None  a scheduled flight computer's operating-point deflections
+        at each sample (absolute; ``None``: fixed at ``u_trim``)
     """
 
     t: np.ndarray
@@ -77,6 +79,7 @@ class SimulationResult:
     state_names: tuple[str, ...] = ()
     input_names: tuple[str, ...] = ()
     u_trim: np.ndarray | None = None
+    u_op_track: np.ndarray | None = None
 
     @property
     def x_deviation(self) -> np.ndarray:

@@ -11,6 +11,7 @@ import numba
 import numpy as np
 
 from ..faults import Fault
+from ..models.trajectory import Trajectory
 from .sensors import Sensors, frame_times
 
 __all__ = ["Scenario", "Uncertainty", "ManeuverComponent", "Maneuver", "MANEUVERS",
@@ -181,6 +182,8 @@ class Scenario:
     output_dt : float or None  with ``"dop853"``, record on the uniform grid
         ``0, output_dt, 2 output_dt, ...`` (and the end) by the method's 7th-order dense
         output, independently of the step; ``None`` records the steps (``record_every``)
+    trajectory : Trajectory or None  Mach(t) and altitude(t) the plant flies (``None``: the
+        model's fixed condition); a plant without a flight condition refuses it
     """
 
     duration: float = 20.0
@@ -195,6 +198,7 @@ class Scenario:
     label: str = ""
     method: str = "rk4"
     output_dt: float | None = None
+    trajectory: Trajectory | None = None
 
     def __post_init__(self):
         if not (math.isfinite(self.duration) and self.duration > 0):
@@ -220,6 +224,9 @@ class Scenario:
                 raise ValueError(f"sensors must be a Sensors object, got {self.sensors!r}")
             self.sensors.check_delay(self.duration)
         object.__setattr__(self, "maneuver", maneuver(self.maneuver))
+        if self.trajectory is not None and not isinstance(self.trajectory, Trajectory):
+            raise ValueError(f"trajectory must be a Trajectory (smofdi.models.Trajectory or "
+                             f"parse_trajectory('T:MACH:ALT,...')), got {self.trajectory!r}")
         if int(self.record_every) < 1:
             raise ValueError("record_every must be a positive integer")
         if self.method not in METHODS:

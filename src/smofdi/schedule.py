@@ -1,0 +1,714 @@
+"""Across the flight envelope: trims, LQR gains and a TS-fuzzy sliding mode observer bank
+on a Mach x altitude grid, blended along a trajectory (the paper's Section 5.2, item 2).
+
+At every vertex ``(Ma_a, H_b)`` of an :class:`EnvelopeGrid` the plant is trimmed, linearised
+(eq. (4)) and given its own LQR gain and its own FDI scheme (detector and isolation bank of
+Section 3, designed by the LMIs (13)-(14) at that vertex). Between vertices the flight
+computer blends them with the membership functions of the scheduling variables, Mach and
+altitude (known from air data):
+
+.. math::
+    \\mu_{ab}(Ma, H) = \\Lambda_a(Ma)\\, \\Lambda_b(H), \\qquad \\sum_{ab} \\mu_{ab} = 1,
+    \\quad \\mu_{ab} \\ge 0
+
+with ``Lambda`` the triangular (hat) functions of the grid, so that at most the four
+vertices of the current cell are active and the blend is bilinear. The blended observer
+of eq. (10) is
+
+.. math:: \\dot{\\hat x} = \\sum \\mu_v \\left(A_v \\hat x + B_v u_c + L_v e_y + G_v \\nu
+          \\right),\\qquad \\nu = \\rho(\\mu) \\frac{P_2(\\mu) e_y}{\\lVert P_2(\\mu) e_y
+          \\rVert + \\sigma(\\mu)}
+
+run by frames as the blend of the vertices' exact discretisations (equal to the local
+observer at a vertex), together with the blended gain ``K(mu)`` and the operating point
+of a finer trim table (:class:`TrimTable`; :func:`smofdi.simulation.core.apply_schedule`).
+
+**Stability of the blend.** The linear part of the error dynamics is
+``e' = (A(mu) - L(mu) C) e`` with ``A(mu) - L(mu) C = sum mu_v (A_v - L_v C)`` (``C`` is the
+same everywhere), so one Lyapunov matrix ``P`` with
+
+.. math:: P (A_v - L_v C) + (A_v - L_v C)^T P + 2 \\alpha P \\preceq 0, \\qquad P \\succeq I
+
+at every vertex makes ``V = e' P e`` decay at the rate ``2 alpha`` for every blend, however
+fast the weights vary (quadratic stability of the polytope). :func:`common_lyapunov` finds
+the largest ``alpha`` by bisection on this LMI (cvxpy), over all the vertices or, where no
+common ``P`` exists, over each cell's four (a cell-wise certificate: it holds while the
+trajectory stays in a cell, and the weights are continuous across cell edges). Each
+vertex's switching term is dissipative in that vertex's own ``P`` (Theorem 1); the common
+``P`` does not certify the blended switching term, which is why every vertex's ``rho`` is
+sized for the largest fault the surfaces make (eq. (24)) and the blend's reaching is
+checked in simulation (no false alarm along the envelope map).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field, replace
+
+import cvxpy as cp
+import numpy as np
+
+from .closed_loop import ClosedLoop
+from .design.lqr import design_lqr
+from .detection.scheme import Diagnosis, FDIScheme, build_scheme
+from .errors import TrimError
+from .models.hsv import HSVModel
+from .models.trajectory import Trajectory
+from .observers.discrete import discretise, layer_radius
+from .simulation.records import LoopRecord, ScheduleRecord, kernel_array
+
+__all__ = ["EnvelopeGrid", "ScheduledLoop", "FlightSchedule", "ScheduledScheme", "TrimTable",
+           "Certificate", "common_lyapunov", "lyapunov_margin", "schedule_scheme",
+           "scheduled_scheme_for", "DEFAULT_GRID", "DEFAULT_TRIM_GRID"]
+
+
+@dataclass(frozen=True)
+class EnvelopeGrid:
+    """The vertices of the schedule: every Mach number of ``mach`` at every altitude [m] of
+    ``altitude`` (each strictly increasing). Vertex ``k = a * len(altitude) + b``."""
+
+    mach: tuple[float, ...] = tuple(float(m) for m in range(10, 19))
+    altitude: tuple[float, ...] = tuple(float(h) for h in range(28000, 38001, 2000))
+
+    def __post_init__(self):
+        for name in ("mach", "altitude"):
+            values = tuple(float(v) for v in getattr(self, name))
+            if not values or not all(math.isfinite(v) for v in values):
+                raise ValueError(f"the envelope grid's {name} must be finite numbers")
+            if any(b <= a for a, b in zip(values, values[1:], strict=False)):
+                raise ValueError(f"the envelope grid's {name} values must increase strictly, "
+                                 f"got {values}")
+            object.__setattr__(self, name, values)
+
+    @property
+    def size(self) -> int:
+        return len(self.mach) * len(self.altitude)
+
+    def vertex(self, k: int) -> tuple[float, float]:
+        """``(Mach, altitude)`` of vertex ``k``."""
+        a, b = divmod(int(k), len(self.altitude))
+        return self.mach[a], self.altitude[b]
+
+    def vertices(self) -> list[tuple[float, float]]:
+        return [self.vertex(k) for k in range(self.size)]
+
+    def contains(self, mach, altitude) -> np.ndarray:
+        mach, altitude = np.asarray(mach, float), np.asarray(altitude, float)
+        tol = 1e-9
+        return ((mach >= self.mach[0] - tol) & (mach <= self.mach[-1] + tol)
+                & (altitude >= self.altitude[0] - tol) & (altitude <= self.altitude[-1] + tol))
+
+    def membership(self, mach, altitude) -> tuple[np.ndarray, np.ndarray]:
+        """The four vertices of the cell of each ``(mach, altitude)`` and their weights
+        ``Lambda_a(Ma) Lambda_b(H)``, both ``(T, 4)``; ``ValueError`` outside the grid."""
+        mach = np.atleast_1d(np.asarray(mach, float))
+        altitude = np.atleast_1d(np.asarray(altitude, float))
+        outside = ~self.contains(mach, altitude)
+        if outside.any():
+            k = int(np.flatnonzero(outside)[0])
+            raise ValueError(
+                f"Mach {mach[k]:g} at {altitude[k]:.0f} m is outside the schedule's grid (Mach "
+                f"{self.mach[0]:g}-{self.mach[-1]:g}, altitude {self.altitude[0]:.0f}-"
+                f"{self.altitude[-1]:.0f} m); widen the grid or fly inside it")
+        ia, wa = _hat(np.asarray(self.mach), mach)
+        ib, wb = _hat(np.asarray(self.altitude), altitude)
+        na = len(self.altitude)
+        ia1 = np.minimum(ia + 1, len(self.mach) - 1)
+        ib1 = np.minimum(ib + 1, na - 1)
+        vertex = np.stack([ia * na + ib, ia1 * na + ib, ia * na + ib1, ia1 * na + ib1], axis=1)
+        weight = np.stack([(1 - wa) * (1 - wb), wa * (1 - wb), (1 - wa) * wb, wa * wb], axis=1)
+        return vertex.astype(np.int64), weight
+
+    def box_vertices(self, mach_low: float, mach_high: float, altitude_low: float,
+                     altitude_high: float) -> list[int]:
+        """The vertices of every cell that meets the box ``[mach_low, mach_high] x
+        [altitude_low, altitude_high]`` (``ValueError`` when the box leaves the grid)."""
+        self.membership([mach_low, mach_high], [altitude_low, altitude_high])
+        ia = _cells(np.asarray(self.mach), mach_low, mach_high)
+        ib = _cells(np.asarray(self.altitude), altitude_low, altitude_high)
+        na = len(self.altitude)
+        return sorted({a * na + b for a in ia for b in ib})
+
+    def used_vertices(self, trajectory: Trajectory, duration: float) -> list[int]:
+        """The vertices with a positive weight somewhere along ``trajectory`` over
+        ``[0, duration]`` (the cells it crosses)."""
+        times = np.union1d(np.linspace(0.0, duration, 2001),
+                           [t for t in trajectory.time if t <= duration])
+        vertex, weight = self.membership(*trajectory.at(times))
+        return sorted(set(vertex[weight > 0].tolist()))
+
+    def to_dict(self) -> dict:
+        return {"mach": list(self.mach), "altitude": list(self.altitude)}
+
+
+def _cells(nodes: np.ndarray, low: float, high: float) -> range:
+    """The node indices of the cells that meet ``[low, high]`` (and their upper nodes)."""
+    if nodes.size == 1:
+        return range(1)
+    first = int(np.clip(np.searchsorted(nodes, low, side="right") - 1, 0, nodes.size - 2))
+    last = int(np.clip(np.searchsorted(nodes, high, side="left"), 1, nodes.size - 1))
+    return range(first, last + 1)
+
+
+def _hat(nodes: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The cell index and the weight of the upper node of the hat functions on ``nodes``."""
+    if nodes.size == 1:
+        return np.zeros(values.size, dtype=np.int64), np.zeros(values.size)
+    i = np.clip(np.searchsorted(nodes, values, side="right") - 1, 0, nodes.size - 2)
+    w = np.clip((values - nodes[i]) / (nodes[i + 1] - nodes[i]), 0.0, 1.0)
+    return i.astype(np.int64), w
+
+
+#: the default grid of the observers and gains: Mach 10-18 by 1, altitude 28-38 km by 2 km
+DEFAULT_GRID = EnvelopeGrid()
+#: the default grid of the trim table: Mach by 0.25, altitude by 1 km (see docs/model.md)
+DEFAULT_TRIM_GRID = EnvelopeGrid(tuple(10.0 + 0.25 * i for i in range(33)),
+                                 tuple(float(h) for h in range(28000, 38001, 1000)))
+
+
+def _trim_at(model: HSVModel, mach: float, altitude: float):
+    """The trim of ``model`` at ``(mach, altitude)`` inside the surfaces' travel, or the
+    reason there is none (a string)."""
+    limit = model.vehicle.position_limit
+    try:
+        local = model.with_condition(mach=mach, altitude=altitude)
+        point = local.trim()
+    except (TrimError, ValueError) as exc:
+        return local if "local" in locals() else None, " ".join(str(exc).split())
+    if np.max(np.abs(point.u)) > limit:
+        return local, (f"the trim needs a deflection of "
+                       f"{math.degrees(np.max(np.abs(point.u))):.1f} deg, past the surfaces' "
+                       f"travel of {math.degrees(limit):.1f} deg")
+    for name, value in zip(local.state_names + local.input_names,
+                           np.concatenate([point.x, point.u]), strict=True):
+        low, high = local.variable_bounds(name)
+        if min(value - low, high - value) < 1e-6:  # held by the set's range, not in balance
+            return local, (f"the trim reaches the coefficient set's bound on {name} "
+                           f"({math.degrees(value):.2f} deg): outside its validity range")
+    return local, point
+
+
+@dataclass(frozen=True, eq=False)
+class TrimTable:
+    """The flight computer's trim table: trims of ``model`` on a fine ``grid``, each computed
+    when first needed, bilinear in Mach and altitude between them. The trim's deflections
+    follow the coefficients' Mach polynomials closely (on the observers' grid, Mach by 1, a
+    bilinear trim is off by up to 0.01 rad, as much as a stuck fault), so it has a grid of
+    its own (:data:`DEFAULT_TRIM_GRID`: at the 318 cell centres where the corners trim, the
+    deflections are off by 4.7e-4 rad (median) and 9.9e-4 rad (worst), the states by
+    5.3e-4 rad at most; ``docs/model.md``)."""
+
+    model: HSVModel
+    grid: EnvelopeGrid = DEFAULT_TRIM_GRID
+    _points: dict = field(default_factory=dict, repr=False)
+
+    def point(self, k: int):
+        """The trim at vertex ``k`` (a TrimPoint) or why there is none (a string)."""
+        if k not in self._points:
+            self._points[k] = _trim_at(self.model, *self.grid.vertex(k))[1]
+        return self._points[k]
+
+    def operating_points(self, mach, altitude) -> tuple[np.ndarray, np.ndarray]:
+        """``x_op (T, n)`` and ``u_op (T, m)`` at each ``(mach, altitude)``; ``ValueError``
+        naming a needed vertex without a trim."""
+        vertex, weight = self.grid.membership(mach, altitude)
+        needed = sorted(set(vertex[weight > 0].tolist()))
+        points = {}
+        for k in needed:
+            point = self.point(k)
+            if isinstance(point, str):
+                m, h = self.grid.vertex(k)
+                raise ValueError(f"the trim table has no trim at Mach {m:g}, {h:.0f} m, which "
+                                 f"the flight needs: {point}")
+            points[k] = point
+        first = points[needed[0]]  # the weights sum to one: some vertex is needed
+        n, m = first.x.size, first.u.size
+        xs, us = np.zeros((self.grid.size, n)), np.zeros((self.grid.size, m))
+        for k, point in points.items():
+            xs[k], us[k] = point.x, point.u
+        w = np.where(weight > 0, weight, 0.0)
+        return (np.einsum("tk,tki->ti", w, xs[vertex]), np.einsum("tk,tki->ti", w, us[vertex]))
+
+
+@dataclass(frozen=True)
+class ScheduledLoop:
+    """Trim, linearisation and LQR at every vertex of ``grid`` (``None`` where no trim
+    exists inside the coefficient set's range and the surfaces' travel; ``reasons`` says
+    why). ``model`` is the vehicle and coefficient set, at its own condition."""
+
+    grid: EnvelopeGrid
+    model: HSVModel
+    loops: tuple[ClosedLoop | None, ...]
+    reasons: dict = field(default_factory=dict)
+    trims: TrimTable | None = None
+
+    @classmethod
+    def design(cls, model: HSVModel | None = None, grid: EnvelopeGrid | None = None,
+               vertices=None, Q=None, R=None, trim_grid: EnvelopeGrid | None = None
+               ) -> ScheduledLoop:
+        """Trim and design at every vertex of ``grid`` (or only at ``vertices``, the others
+        left out with the reason ``"not designed"``); the trim table on ``trim_grid``
+        (default :data:`DEFAULT_TRIM_GRID`)."""
+        model = HSVModel.default() if model is None else model
+        grid = DEFAULT_GRID if grid is None else grid
+        wanted = set(range(grid.size)) if vertices is None else set(vertices)
+        loops, reasons = [], {}
+        for k, (mach, altitude) in enumerate(grid.vertices()):
+            if k not in wanted:
+                loops.append(None)
+                reasons[k] = "not designed"
+                continue
+            local, point = _trim_at(model, mach, altitude)
+            if isinstance(point, str):
+                loops.append(None)
+                reasons[k] = point
+                continue
+            linear = local.linearize(point)
+            loops.append(ClosedLoop(local, point, linear, design_lqr(linear.A, linear.B, Q, R)))
+        return cls(grid, model, tuple(loops), reasons,
+                   TrimTable(model, DEFAULT_TRIM_GRID if trim_grid is None else trim_grid))
+
+    @property
+    def available(self) -> np.ndarray:
+        return np.array([loop is not None for loop in self.loops])
+
+    def reference(self) -> int:
+        """The designed vertex nearest to the model's own condition (Mach, then altitude
+        scaled by the grid's spacing)."""
+        c = self.model.condition
+        best, score = None, math.inf
+        span_m = max(self.grid.mach[-1] - self.grid.mach[0], 1.0)
+        span_h = max(self.grid.altitude[-1] - self.grid.altitude[0], 1.0)
+        for k, loop in enumerate(self.loops):
+            if loop is None:
+                continue
+            mach, altitude = self.grid.vertex(k)
+            d = ((mach - c.mach) / span_m) ** 2 + ((altitude - c.altitude) / span_h) ** 2
+            if d < score:
+                best, score = k, d
+        if best is None:
+            raise TrimError("no vertex of the envelope grid has a trim")
+        return best
+
+    def check_vertices(self, vertices) -> None:
+        """``ValueError`` naming the first of ``vertices`` without a design and why."""
+        for k in vertices:
+            if self.loops[k] is None:
+                mach, altitude = self.grid.vertex(k)
+                raise ValueError(f"the schedule has no design at its vertex Mach {mach:g}, "
+                                 f"{altitude:.0f} m: {self.reasons.get(k, 'not designed')}; "
+                                 f"keep the trajectory in cells whose vertices all trim")
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """A common Lyapunov matrix of the blended linear error dynamics (module docstring).
+
+    observer : name   vertices : the vertices it covers   feasible : found for all of them
+    decay : the rate ``alpha`` [1/s]   P : the matrix (``None`` when infeasible)
+    margin : the re-checked decay beyond ``alpha`` [1/s] (:func:`lyapunov_margin`)
+    scope : ``"common"`` (one P over all vertices) or ``"cells"`` (one per cell)
+    cells : with ``"cells"``, ``{cell vertices: (decay, margin)}``
+    """
+
+    observer: str
+    vertices: tuple[int, ...]
+    feasible: bool
+    decay: float
+    P: np.ndarray | None
+    margin: float
+    scope: str = "common"
+    cells: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return {"observer": self.observer, "vertices": list(self.vertices),
+                "feasible": self.feasible, "decay": self.decay, "margin": self.margin,
+                "scope": self.scope,
+                "cells": [{"vertices": list(k), "decay": d, "margin": m}
+                          for k, (d, m) in self.cells.items()]}
+
+
+#: the LMI's strictness ``P A + A' P + 2 alpha P <= -STRICTNESS ||A|| P`` (normalised units)
+STRICTNESS = 1e-5
+
+
+def lyapunov_margin(P: np.ndarray, matrices, decay: float) -> float:
+    """The certificate checked without the solver: the decay rate [1/s] that ``V = e' P e``
+    achieves beyond ``decay`` at the worst of ``matrices``, ``min_v -lambda_max((Q_v +
+    Q_v') / 2) - decay`` with ``Q_v = R A_v R^-1``, ``P = R' R`` (positive: ``P A_v + A_v' P
+    + 2 decay P < 0`` at every vertex; ``-inf`` when ``P`` is not positive definite)."""
+    P = 0.5 * (P + P.T)
+    try:
+        R = np.linalg.cholesky(P).T
+    except np.linalg.LinAlgError:
+        return -math.inf
+    worst = math.inf
+    for A in matrices:
+        Q = R @ np.linalg.solve(R.T, A.T).T  # R A R^-1
+        worst = min(worst, -float(np.max(np.linalg.eigvalsh(0.5 * (Q + Q.T)))))
+    return worst - decay
+
+
+def common_lyapunov(matrices, *, iterations: int = 10, solver: str = "CLARABEL"
+                    ) -> tuple[np.ndarray | None, float]:
+    """The largest decay ``alpha`` (bisection, ``iterations`` halvings of ``[0, min_v
+    -max Re eig A_v]``) with one ``P >= I`` for which ``P A_v + A_v' P + 2 alpha P < 0`` at
+    every ``A_v`` of ``matrices``; returns ``(P, alpha)``, or ``(None, 0)`` when not even
+    ``alpha = 0`` is feasible.
+
+    The observers' error matrices are stiff and badly scaled (the weakly observable
+    ``gamma_v`` row carries gains of thousands), so the LMI is solved in the coordinates
+    that balance their mean (``scipy.linalg.matrix_balance``, a diagonal similarity ``S``:
+    ``P = S^-T P_s S^-1``). A solution counts only with the solver's status ``optimal``
+    and when :func:`lyapunov_margin` re-checks it positive in the original coordinates."""
+    import scipy.linalg
+
+    matrices = [np.asarray(A, float) for A in matrices]
+    n = matrices[0].shape[0]
+    upper = min(-float(np.max(np.linalg.eigvals(A).real)) for A in matrices)
+    if upper <= 0:
+        return None, 0.0
+    _, (scale, _) = scipy.linalg.matrix_balance(sum(matrices) / len(matrices), permute=False,
+                                                separate=True)
+    S, S_inv = np.diag(scale), np.diag(1.0 / scale)
+    balanced = [S_inv @ A @ S for A in matrices]
+    unit = max(np.linalg.norm(A, 2) for A in balanced)
+
+    def solve(alpha: float):
+        P = cp.Variable((n, n), symmetric=True)
+        constraints = [P >> np.eye(n)]
+        for A in balanced:
+            M = A / unit  # the LMI is homogeneous in P: a scaled one is better conditioned
+            L = P @ M + M.T @ P + (2.0 * alpha / unit) * P
+            # strict, relative to P: a margin the re-check in the original (badly scaled)
+            # coordinates can still see; an absolute 1e-9 I is lost in their rounding
+            constraints.append(0.5 * (L + L.T) << -STRICTNESS * P)
+        problem = cp.Problem(cp.Minimize(cp.trace(P)), constraints)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                problem.solve(solver=solver)
+        except (cp.error.SolverError, ValueError):
+            return None
+        if problem.status != cp.OPTIMAL:
+            return None
+        value = S_inv.T @ (0.5 * (P.value + P.value.T)) @ S_inv
+        return value if lyapunov_margin(value, matrices, alpha) > 0 else None
+
+    best = solve(0.0)
+    if best is None:
+        return None, 0.0
+    low, high = 0.0, upper
+    for _ in range(iterations):
+        middle = 0.5 * (low + high)
+        P = solve(middle)
+        if P is None:
+            high = middle
+        else:
+            best, low = P, middle
+    return best, low
+
+
+def certify(name: str, matrices: dict[int, np.ndarray], grid: EnvelopeGrid) -> Certificate:
+    """The certificate of observer ``name`` from its error matrices ``A_v - L_v C`` at the
+    vertices (keys): one common P, else one per cell."""
+    vertices = tuple(sorted(matrices))
+    P, decay = common_lyapunov([matrices[k] for k in vertices])
+    if P is not None:
+        return Certificate(name, vertices, True, decay, P,
+                           lyapunov_margin(P, [matrices[k] for k in vertices], decay))
+    cells, feasible = {}, True
+    na = len(grid.altitude)
+    for a in range(max(len(grid.mach) - 1, 1)):
+        for b in range(max(na - 1, 1)):
+            corner = sorted({a * na + b, min(a + 1, len(grid.mach) - 1) * na + b,
+                             a * na + min(b + 1, na - 1),
+                             min(a + 1, len(grid.mach) - 1) * na + min(b + 1, na - 1)})
+            if not all(k in matrices for k in corner):
+                continue
+            Pc, dc = common_lyapunov([matrices[k] for k in corner], iterations=6)
+            margin = (lyapunov_margin(Pc, [matrices[k] for k in corner], dc)
+                      if Pc is not None else -math.inf)
+            cells[tuple(corner)] = (dc, margin)
+            feasible &= Pc is not None
+    return Certificate(name, vertices, feasible, min((d for d, _ in cells.values()),
+                                                     default=0.0), None,
+                       min((m for _, m in cells.values()), default=-math.inf), "cells", cells)
+
+
+@dataclass(frozen=True, eq=False)
+class FlightSchedule:
+    """What a scheduled flight computer blends (the simulator's ``schedule``): the trim
+    table ``trims``, the vertices' gains ``K (V, m, n)`` and observer forms (in the
+    simulator's observer order; ``None`` at a vertex without a design), on ``grid``.
+    ``condition`` is the flight condition of a scenario without a trajectory."""
+
+    grid: EnvelopeGrid
+    trims: TrimTable
+    K: np.ndarray
+    forms: tuple
+    condition: Trajectory
+    reasons: dict = field(default_factory=dict)
+    _discrete: dict = field(default_factory=dict, repr=False)
+
+    def weights(self, trajectory: Trajectory | None, times) -> tuple[np.ndarray, np.ndarray]:
+        """The vertices and weights ``(T, 4)`` at ``times`` along ``trajectory`` (``None``:
+        the fixed :attr:`condition`); ``ValueError`` where a weighted vertex has no design."""
+        trajectory = self.condition if trajectory is None else trajectory
+        mach, altitude = trajectory.at(times)
+        vertex, weight = self.grid.membership(mach, altitude)
+        missing = (weight > 0) & ~np.array([f is not None for f in self.forms])[vertex]
+        if missing.any():
+            t, q = np.argwhere(missing)[0]
+            m, h = self.grid.vertex(vertex[t, q])
+            raise ValueError(
+                f"at t = {np.atleast_1d(times)[t]:g} s the trajectory (Mach {mach[t]:g}, "
+                f"{altitude[t]:.0f} m) needs the schedule's vertex Mach {m:g}, {h:.0f} m, "
+                f"which has no design: {self.reasons.get(int(vertex[t, q]), 'not designed')}")
+        weight = np.where(weight > 0, weight, 0.0)
+        return vertex, weight
+
+    def discrete(self, period: float):
+        """The vertices' observers discretised at ``period``, stacked ``(V, O, nz, .)``."""
+        key = round(float(period), 15)
+        if key not in self._discrete:
+            designed = [f for f in self.forms if f is not None]
+            observers = len(designed[0])
+            nz = max(f.nz for f in designed[0])
+            m, n = self.K.shape[1], self.K.shape[2]
+            p = designed[0][0].C.shape[0]
+            V = len(self.forms)
+            stacks = {name: np.zeros((V, observers, nz, size)) for name, size in
+                      (("F", nz), ("Bu", m), ("Ky", p), ("Gn", p), ("Ky1", p))}
+            P2, rho, sigma = np.zeros((V, observers, p, p)), np.zeros((V, observers)), \
+                np.zeros((V, observers))
+            shift = np.zeros((observers, nz, n))
+            for v, forms in enumerate(self.forms):
+                if forms is None:
+                    continue
+                for o, form in enumerate(forms):
+                    d = discretise(form, period)
+                    if layer_radius(d) >= 1.0:
+                        mach, altitude = self.grid.vertex(v)
+                        raise ValueError(f"observer {form.name!r} at the vertex Mach {mach:g}, "
+                                         f"{altitude:.0f} m cannot run at {1 / period:g} Hz "
+                                         f"(its boundary layer is unstable at that frame); "
+                                         f"design the schedule for the frame rate")
+                    k = form.nz
+                    for name, value in (("F", d.Phi), ("Bu", d.Gu), ("Ky", d.Gy0),
+                                        ("Gn", d.Gn), ("Ky1", d.Gy1)):
+                        stacks[name][v, o, :k] = value
+                    P2[v, o], rho[v, o] = form.P2, form.rho
+                    sigma[v, o] = max(form.sigma, 1e-300)
+                    shift[o, :k] = np.linalg.pinv(form.Hz)
+            self._discrete[key] = (stacks, P2, rho, sigma, shift)
+        return self._discrete[key]
+
+    def record(self, scenario, frame_times: np.ndarray, period: float, simulator
+               ) -> ScheduleRecord:
+        """The :class:`ScheduleRecord` of one run (its own scratch)."""
+        names = tuple(f.name for f in simulator.forms)
+        designed = next(f for f in self.forms if f is not None)
+        if tuple(f.name for f in designed) != names:
+            raise ValueError(f"the schedule's observers {[f.name for f in designed]} are not "
+                             f"the simulator's {list(names)}")
+        vertex, weight = self.weights(scenario.trajectory, frame_times)
+        stacks, P2, rho, sigma, shift = self.discrete(period)
+        x_op, u_op = self.operating_point(scenario.trajectory, frame_times)
+        m, n = self.K.shape[1], self.K.shape[2]
+        a = kernel_array
+        return ScheduleRecord(
+            a(vertex, np.int64), a(weight), a(x_op), a(u_op), a(self.K),
+            a(stacks["F"]), a(stacks["Bu"]), a(stacks["Ky"]), a(stacks["Gn"]), a(stacks["Ky1"]),
+            a(P2), a(rho), a(sigma), a(shift), np.zeros(n + m))
+
+    def operating_point(self, trajectory: Trajectory | None, times):
+        """The trim table's ``x_op (T, n)``, ``u_op (T, m)`` at ``times``."""
+        trajectory = self.condition if trajectory is None else trajectory
+        return self.trims.operating_points(*trajectory.at(times))
+
+    def loop_record(self, loop: LoopRecord, record: ScheduleRecord) -> LoopRecord:
+        """The run's own loop record, at the blend of its first frame."""
+        w, v = record.weight[0], record.vertex[0]
+        return LoopRecord(
+            kernel_array(record.x_op[0]), kernel_array(record.u_op[0]),
+            kernel_array(np.einsum("k,kij->ij", w, self.K[v])), loop.C, loop.D, loop.bound)
+
+
+#: [s] the window ``[alarm - 1.5, alarm - 0.5]`` whose mean injection and output error (the
+#: blended model's mismatch with the plant: the trim table's and the linear models'
+#: interpolation, steady before the fault) the isolation and the estimate take off
+BASELINE = (1.5, 0.5)
+
+
+@dataclass(frozen=True)
+class ScheduledScheme(FDIScheme):
+    """An FDI scheme blended over the envelope (module docstring): ``schemes`` the vertex
+    schemes (``None`` where none), ``loop`` the scheduled loop, ``certificates`` by observer.
+    The fields of :class:`~smofdi.detection.scheme.FDIScheme` are the reference vertex's.
+
+    Detection uses the blended detector's injection against a threshold calibrated on
+    trajectories; after an alarm the isolation, the estimate and a second fault are read with
+    the scheme frozen at the blend of the alarm (:meth:`local_scheme`: the schedule's
+    matrices move little over the isolation and estimation windows) and the operating point
+    there, less the injection's and output error's mean before the fault (:data:`BASELINE`).
+    """
+
+    loop: ScheduledLoop | None = None
+    schemes: tuple = ()
+    certificates: dict = field(default_factory=dict)
+    flight: FlightSchedule | None = None
+
+    def simulator(self):
+        """The simulator of the scheduled loop (a flight computer blending by frames)."""
+        reference = self.loop.loops[self.loop.reference()]
+        return replace(reference.simulator(observers=self.observers()), schedule=self.flight)
+
+    def simulator_for(self, loop=None):
+        """:meth:`simulator` (the scheme carries its own loop; ``loop`` is not used)."""
+        return self.simulator()
+
+    def _weights(self, result):
+        return self.flight.weights(result.scenario.trajectory, result.t)
+
+    def residual_vector(self, result) -> np.ndarray:
+        """The blended detector's ``nu - E2_eta g_hat_eta``: the per-vertex projection
+        ``E2_eta W_eta`` weighted as the flight computer weighted the observers."""
+        from .detection.residuals import uncertainty_columns
+
+        nu = result.observers[self.detector.name].nu
+        columns = uncertainty_columns(self.detector)
+        if not columns.size:
+            return nu
+        p = nu.shape[1]
+        M = np.zeros((len(self.schemes), p, p))
+        for v, scheme in enumerate(self.schemes):
+            if scheme is not None:
+                d = scheme.detector
+                M[v] = d.E2[:, columns] @ d.W[columns]
+        vertex, weight = self._weights(result)
+        blended = np.einsum("tk,tkpq->tpq", weight, M[vertex])
+        return nu - np.einsum("tpq,tq->tp", blended, nu)
+
+    def diagnose(self, result) -> Diagnosis:
+        residual, threshold, alarms = self.alarms(result)
+        if not alarms or not self.bank:
+            return self._diagnosis(result, residual, threshold, alarms)
+        vertex, weight = self._weights(result)
+        k = min(int(np.searchsorted(result.t, alarms[0].time)), result.t.size - 1)
+        local = self.local_scheme(vertex[k], weight[k])
+        t, onset = result.t, alarms[0].time
+        before = (t >= max(self.settings.arming_time, onset - BASELINE[0])) \
+            & (t <= onset - BASELINE[1])
+        observers = dict(result.observers)
+        for design in local.observers():
+            observer = observers[design.name]
+            nu, e_y = observer.nu, observer.e_y
+            if np.count_nonzero(before) >= 10:  # the blend's own mismatch, before the fault
+                nu, e_y = nu - nu[before].mean(axis=0), e_y - e_y[before].mean(axis=0)
+            observers[design.name] = replace(observer, nu=nu, e_y=e_y,
+                                             fault_estimate=nu @ design.W.T)
+        _, u_op = self.flight.operating_point(result.scenario.trajectory, result.t)
+        local_result = replace(result, observers=observers, u_trim=u_op[k], u_op_track=u_op)
+        return local._diagnosis(local_result, residual, threshold, alarms)
+
+    def local_scheme(self, vertex, weight) -> FDIScheme:
+        """The scheme frozen at one blend of the vertices (``vertex``, ``weight`` (4,)):
+        the vertex of the largest weight, with every observer's ``E2`` and ``W`` blended.
+        ``E2 = C E`` does not depend on a vertex's canonical coordinates (``C T1^-1 =
+        [0 I]``), so its blend is the blended model's, and ``W = E2^+`` follows it."""
+        base = self.schemes[int(vertex[np.argmax(weight)])]
+
+        def blended(design, index):
+            E2 = sum(w * self.schemes[int(v)].observers()[index].E2
+                     for v, w in zip(vertex, weight, strict=True) if w > 0)
+            return replace(design, W=np.linalg.pinv(E2),
+                           canonical=replace(design.canonical, E2=E2))
+
+        designs = [blended(d, i) for i, d in enumerate(base.observers())]
+        by_name = {d.name: d for d in designs}
+        return replace(base, detector=by_name[base.detector.name],
+                       bank={i: by_name[d.name] for i, d in base.bank.items()},
+                       pairs={key: by_name[d.name] for key, d in base.pairs.items()},
+                       threshold=self.threshold, settings=self.settings)
+
+    def summary(self) -> dict:
+        """The grid, the designed vertices, the ones without a trim and the certificates."""
+        grid = self.loop.grid
+        return {"grid": grid.to_dict(),
+                "designed": [list(grid.vertex(k)) for k, s in enumerate(self.schemes)
+                             if s is not None],
+                "without_design": {f"Mach {grid.vertex(k)[0]:g}, {grid.vertex(k)[1]:.0f} m":
+                                   why for k, why in self.loop.reasons.items()},
+                "certificates": {name: c.to_dict() for name, c in self.certificates.items()}}
+
+
+def schedule_scheme(loop: ScheduledLoop, *, sensors=None, multiple_faults: bool = False,
+                    certify_blend: bool = True, **options) -> ScheduledScheme:
+    """The :class:`ScheduledScheme` of ``loop``: :func:`~smofdi.detection.scheme.build_scheme`
+    at every designed vertex (same options everywhere), the flight schedule, and, with
+    ``certify_blend``, a :class:`Certificate` per observer."""
+    schemes: list = []
+    for local in loop.loops:
+        if local is None:
+            schemes.append(None)
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            schemes.append(build_scheme(local.linear, sensors=sensors,
+                                        position_limit=local.position_limit,
+                                        multiple_faults=multiple_faults, **options))
+    reference = schemes[loop.reference()]
+    names = [d.name for d in reference.observers()]
+    for k, scheme in enumerate(schemes):
+        if scheme is not None and [d.name for d in scheme.observers()] != names:
+            mach, altitude = loop.grid.vertex(k)
+            raise ValueError(f"the vertex Mach {mach:g}, {altitude:.0f} m has observers "
+                             f"{[d.name for d in scheme.observers()]}, the reference vertex "
+                             f"{names}: the schedule cannot blend them")
+    n, m = reference.detector.A.shape[0], reference.detector.B.shape[1]
+    V = loop.grid.size
+    K = np.zeros((V, m, n))  # 0 where none
+    forms = []
+    for k, (local, scheme) in enumerate(zip(loop.loops, schemes, strict=True)):
+        if local is None:
+            forms.append(None)
+            continue
+        K[k] = local.lqr.K
+        forms.append(tuple(d.observer_form() for d in scheme.observers()))
+    c = loop.model.condition
+    flight = FlightSchedule(loop.grid, loop.trims, K, tuple(forms),
+                            Trajectory.point(c.mach, c.altitude), dict(loop.reasons))
+    certificates = {}
+    if certify_blend:
+        for o, name in enumerate(names):
+            matrices = {k: s.observers()[o].A - s.observers()[o].L @ s.observers()[o].C
+                        for k, s in enumerate(schemes) if s is not None}
+            certificates[name] = certify(name, matrices, loop.grid)
+    fields = {f: getattr(reference, f) for f in ("detector", "bank", "settings", "threshold",
+                                                 "unavailable", "position_limit", "pairs")}
+    return ScheduledScheme(**fields, loop=loop, schemes=tuple(schemes),
+                           certificates=certificates, flight=flight)
+
+
+def scheduled_scheme_for(model: HSVModel, trajectory: Trajectory | None, duration: float, *,
+                         sensors=None, grid: EnvelopeGrid | None = None,
+                         multiple_faults: bool = False, mach_offset=(0.0, 0.0),
+                         altitude_offset=(0.0, 0.0), certify_blend: bool = True,
+                         **options) -> ScheduledScheme:
+    """The scheduled scheme of ``model`` designed at the vertices of ``grid`` (default
+    :data:`DEFAULT_GRID`) that a flight along ``trajectory`` (``None``: the model's own
+    condition), shifted by any offset in the given ranges, can reach."""
+    grid = DEFAULT_GRID if grid is None else grid
+    c = model.condition
+    trajectory = Trajectory.point(c.mach, c.altitude) if trajectory is None else trajectory
+    mach, altitude = trajectory.at(np.union1d(np.linspace(0.0, duration, 401),
+                                              [t for t in trajectory.time if t <= duration]))
+    vertices = grid.box_vertices(mach.min() + mach_offset[0], mach.max() + mach_offset[1],
+                                 altitude.min() + altitude_offset[0],
+                                 altitude.max() + altitude_offset[1])
+    loop = ScheduledLoop.design(model, grid, vertices)
+    loop.check_vertices(vertices)
+    return schedule_scheme(loop, sensors=sensors, multiple_faults=multiple_faults,
+                           certify_blend=certify_blend, **options)
