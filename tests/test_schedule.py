@@ -114,14 +114,21 @@ def test_compiled_run_along_a_trajectory_matches_the_reference_integrator(simula
 
 
 def test_relative_stuck_along_a_trajectory_holds_the_onset_trim(simulator, model):
+    """The surface holds trim + value from the onset on (the trim table's trim there, which
+    is the exact trim to the table's accuracy), whatever the trim does afterwards."""
+    from smofdi.models.envelope import trim_table
+
     tr = parse_trajectory(ACCELERATE)
     scenario = Scenario(duration=14.0, faults=(Stuck(1, 12.0, 14.0, value=0.006),),
                         trajectory=tr)
     run = simulator.run(scenario)
     mach, altitude = tr.at(12.0)
-    onset_trim = model.with_condition(mach=float(mach), altitude=float(altitude)).trim().u[0]
+    _, table_u = trim_table(simulator.model).operating_points(mach, altitude)
+    exact = model.with_condition(mach=float(mach), altitude=float(altitude)).trim().u[0]
+    assert abs(table_u[0, 0] - exact) < 2.5e-4
     after = (run.t > 12.05) & (run.t < 13.95)
-    np.testing.assert_allclose(run.u[after, 0] + run.u_trim[0], onset_trim + 0.006, atol=1e-12)
+    held = run.u[after, 0] + run.u_trim[0]
+    np.testing.assert_allclose(held, table_u[0, 0] + 0.006, atol=1e-12, rtol=0)
 
 
 # ---------------------------------------------------------------- membership and trims
@@ -157,7 +164,8 @@ def test_trim_table_holds_trims_at_its_vertices_and_is_close_between(model):
     for mach, altitude in ((14.125, 33500.0), (14.4, 33200.0)):
         x_op, u_op = table.operating_points(mach, altitude)
         exact = model.with_condition(mach=mach, altitude=altitude).trim()
-        # the table's documented accuracy (docs/model.md: worst 9.9e-4 rad over its cells)
+        # a table of Mach by 0.25 and 1 km: within 1e-3 rad (the default, twice as fine in
+        # each, within 7.1e-4 rad over its cells, docs/model.md)
         assert np.max(np.abs(u_op[0] - exact.u)) < 1e-3
         assert np.max(np.abs(x_op[0] - exact.x)) < 6e-4
 
@@ -217,7 +225,7 @@ def test_blended_observer_equals_the_local_one_at_a_vertex(model):
     """At a vertex the scheduled flight computer is that vertex's own loop and observers."""
     grid = EnvelopeGrid((14.0, 15.0), (32000.0, 34000.0))
     loop = ScheduledLoop.design(model, grid)
-    scheme = schedule_scheme(loop, sensors=FRAMES, certify_blend=False)
+    scheme = schedule_scheme(loop, sensors=FRAMES)
     k = 3  # Mach 15, 34000 m
     local = loop.loops[k]
     plain = scheme.schemes[k].simulator_for(local)
@@ -226,9 +234,11 @@ def test_blended_observer_equals_the_local_one_at_a_vertex(model):
     at_vertex = replace(scenario, trajectory=Trajectory.point(*grid.vertex(k)))
     a = scheme.simulator().run(at_vertex)
     b = plain.run(at_vertex)
-    np.testing.assert_allclose(a.x, b.x, atol=1e-12, rtol=0)
+    # the two trims of the vertex (the trim table's, the local loop's) agree to the trim's
+    # own tolerance (scaled residual 1e-9), not to the last digit
+    np.testing.assert_allclose(a.x, b.x, atol=1e-10, rtol=0)
     for name in b.observers:
-        np.testing.assert_allclose(a.observers[name].nu, b.observers[name].nu, atol=1e-11)
+        np.testing.assert_allclose(a.observers[name].nu, b.observers[name].nu, atol=1e-9)
 
 
 def test_scheduled_scheme_flies_the_trajectory_without_alarm_and_isolates(scheduled):
@@ -303,7 +313,7 @@ def test_a_frame_of_the_schedule_blends_and_moves_to_the_new_operating_point(sch
     sc = frames.schedule
     loop = simulator.schedule.loop_record(simulator.packed.loop, sc)
     rng = np.random.default_rng(8)
-    j = 731
+    j = 730  # a frame where the blend is updated (10 Hz: every 10th frame)
     loop.x_op[:] = sc.x_op[j - 1]
     loop.u_op[:] = sc.u_op[j - 1]
     frames.z[:] = rng.normal(size=frames.z.size)

@@ -274,7 +274,8 @@ def _heatmaps(s, points, trimmed, results, metric) -> bytes:
         ax.set_xlabel("Mach")
     axes[0].set_ylabel("altitude [km]")
     fig.colorbar(image, ax=axes, shrink=0.9)
-    fig.suptitle(f"{title}; x: no trim, o: none detected, *: design point")
+    fig.suptitle(f"{title}; x: not flown (no trim there or at a vertex of its cell), "
+                 "o: none detected, *: design point")
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=110)
     plt.close(fig)

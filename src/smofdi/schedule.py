@@ -42,6 +42,7 @@ checked in simulation (no false alarm along the envelope map).
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass, field, replace
@@ -53,6 +54,13 @@ from .closed_loop import ClosedLoop
 from .design.lqr import design_lqr
 from .detection.scheme import Diagnosis, FDIScheme, build_scheme
 from .errors import TrimError
+from .models.envelope import (
+    DEFAULT_TRIM_GRID,
+    EnvelopeGrid,
+    TrimTable,
+    trim_or_reason,
+    trim_table,
+)
 from .models.hsv import HSVModel
 from .models.trajectory import Trajectory
 from .observers.discrete import discretise, layer_radius
@@ -63,174 +71,8 @@ __all__ = ["EnvelopeGrid", "ScheduledLoop", "FlightSchedule", "ScheduledScheme",
            "scheduled_scheme_for", "DEFAULT_GRID", "DEFAULT_TRIM_GRID"]
 
 
-@dataclass(frozen=True)
-class EnvelopeGrid:
-    """The vertices of the schedule: every Mach number of ``mach`` at every altitude [m] of
-    ``altitude`` (each strictly increasing). Vertex ``k = a * len(altitude) + b``."""
-
-    mach: tuple[float, ...] = tuple(float(m) for m in range(10, 19))
-    altitude: tuple[float, ...] = tuple(float(h) for h in range(28000, 38001, 2000))
-
-    def __post_init__(self):
-        for name in ("mach", "altitude"):
-            values = tuple(float(v) for v in getattr(self, name))
-            if not values or not all(math.isfinite(v) for v in values):
-                raise ValueError(f"the envelope grid's {name} must be finite numbers")
-            if any(b <= a for a, b in zip(values, values[1:], strict=False)):
-                raise ValueError(f"the envelope grid's {name} values must increase strictly, "
-                                 f"got {values}")
-            object.__setattr__(self, name, values)
-
-    @property
-    def size(self) -> int:
-        return len(self.mach) * len(self.altitude)
-
-    def vertex(self, k: int) -> tuple[float, float]:
-        """``(Mach, altitude)`` of vertex ``k``."""
-        a, b = divmod(int(k), len(self.altitude))
-        return self.mach[a], self.altitude[b]
-
-    def vertices(self) -> list[tuple[float, float]]:
-        return [self.vertex(k) for k in range(self.size)]
-
-    def contains(self, mach, altitude) -> np.ndarray:
-        mach, altitude = np.asarray(mach, float), np.asarray(altitude, float)
-        tol = 1e-9
-        return ((mach >= self.mach[0] - tol) & (mach <= self.mach[-1] + tol)
-                & (altitude >= self.altitude[0] - tol) & (altitude <= self.altitude[-1] + tol))
-
-    def membership(self, mach, altitude) -> tuple[np.ndarray, np.ndarray]:
-        """The four vertices of the cell of each ``(mach, altitude)`` and their weights
-        ``Lambda_a(Ma) Lambda_b(H)``, both ``(T, 4)``; ``ValueError`` outside the grid."""
-        mach = np.atleast_1d(np.asarray(mach, float))
-        altitude = np.atleast_1d(np.asarray(altitude, float))
-        outside = ~self.contains(mach, altitude)
-        if outside.any():
-            k = int(np.flatnonzero(outside)[0])
-            raise ValueError(
-                f"Mach {mach[k]:g} at {altitude[k]:.0f} m is outside the schedule's grid (Mach "
-                f"{self.mach[0]:g}-{self.mach[-1]:g}, altitude {self.altitude[0]:.0f}-"
-                f"{self.altitude[-1]:.0f} m); widen the grid or fly inside it")
-        ia, wa = _hat(np.asarray(self.mach), mach)
-        ib, wb = _hat(np.asarray(self.altitude), altitude)
-        na = len(self.altitude)
-        ia1 = np.minimum(ia + 1, len(self.mach) - 1)
-        ib1 = np.minimum(ib + 1, na - 1)
-        vertex = np.stack([ia * na + ib, ia1 * na + ib, ia * na + ib1, ia1 * na + ib1], axis=1)
-        weight = np.stack([(1 - wa) * (1 - wb), wa * (1 - wb), (1 - wa) * wb, wa * wb], axis=1)
-        return vertex.astype(np.int64), weight
-
-    def box_vertices(self, mach_low: float, mach_high: float, altitude_low: float,
-                     altitude_high: float) -> list[int]:
-        """The vertices of every cell that meets the box ``[mach_low, mach_high] x
-        [altitude_low, altitude_high]`` (``ValueError`` when the box leaves the grid)."""
-        self.membership([mach_low, mach_high], [altitude_low, altitude_high])
-        ia = _cells(np.asarray(self.mach), mach_low, mach_high)
-        ib = _cells(np.asarray(self.altitude), altitude_low, altitude_high)
-        na = len(self.altitude)
-        return sorted({a * na + b for a in ia for b in ib})
-
-    def used_vertices(self, trajectory: Trajectory, duration: float) -> list[int]:
-        """The vertices with a positive weight somewhere along ``trajectory`` over
-        ``[0, duration]`` (the cells it crosses)."""
-        times = np.union1d(np.linspace(0.0, duration, 2001),
-                           [t for t in trajectory.time if t <= duration])
-        vertex, weight = self.membership(*trajectory.at(times))
-        return sorted(set(vertex[weight > 0].tolist()))
-
-    def to_dict(self) -> dict:
-        return {"mach": list(self.mach), "altitude": list(self.altitude)}
-
-
-def _cells(nodes: np.ndarray, low: float, high: float) -> range:
-    """The node indices of the cells that meet ``[low, high]`` (and their upper nodes)."""
-    if nodes.size == 1:
-        return range(1)
-    first = int(np.clip(np.searchsorted(nodes, low, side="right") - 1, 0, nodes.size - 2))
-    last = int(np.clip(np.searchsorted(nodes, high, side="left"), 1, nodes.size - 1))
-    return range(first, last + 1)
-
-
-def _hat(nodes: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The cell index and the weight of the upper node of the hat functions on ``nodes``."""
-    if nodes.size == 1:
-        return np.zeros(values.size, dtype=np.int64), np.zeros(values.size)
-    i = np.clip(np.searchsorted(nodes, values, side="right") - 1, 0, nodes.size - 2)
-    w = np.clip((values - nodes[i]) / (nodes[i + 1] - nodes[i]), 0.0, 1.0)
-    return i.astype(np.int64), w
-
-
 #: the default grid of the observers and gains: Mach 10-18 by 1, altitude 28-38 km by 2 km
 DEFAULT_GRID = EnvelopeGrid()
-#: the default grid of the trim table: Mach by 0.25, altitude by 1 km (see docs/model.md)
-DEFAULT_TRIM_GRID = EnvelopeGrid(tuple(10.0 + 0.25 * i for i in range(33)),
-                                 tuple(float(h) for h in range(28000, 38001, 1000)))
-
-
-def _trim_at(model: HSVModel, mach: float, altitude: float):
-    """The trim of ``model`` at ``(mach, altitude)`` inside the surfaces' travel, or the
-    reason there is none (a string)."""
-    limit = model.vehicle.position_limit
-    try:
-        local = model.with_condition(mach=mach, altitude=altitude)
-        point = local.trim()
-    except (TrimError, ValueError) as exc:
-        return local if "local" in locals() else None, " ".join(str(exc).split())
-    if np.max(np.abs(point.u)) > limit:
-        return local, (f"the trim needs a deflection of "
-                       f"{math.degrees(np.max(np.abs(point.u))):.1f} deg, past the surfaces' "
-                       f"travel of {math.degrees(limit):.1f} deg")
-    for name, value in zip(local.state_names + local.input_names,
-                           np.concatenate([point.x, point.u]), strict=True):
-        low, high = local.variable_bounds(name)
-        if min(value - low, high - value) < 1e-6:  # held by the set's range, not in balance
-            return local, (f"the trim reaches the coefficient set's bound on {name} "
-                           f"({math.degrees(value):.2f} deg): outside its validity range")
-    return local, point
-
-
-@dataclass(frozen=True, eq=False)
-class TrimTable:
-    """The flight computer's trim table: trims of ``model`` on a fine ``grid``, each computed
-    when first needed, bilinear in Mach and altitude between them. The trim's deflections
-    follow the coefficients' Mach polynomials closely (on the observers' grid, Mach by 1, a
-    bilinear trim is off by up to 0.01 rad, as much as a stuck fault), so it has a grid of
-    its own (:data:`DEFAULT_TRIM_GRID`: at the 318 cell centres where the corners trim, the
-    deflections are off by 4.7e-4 rad (median) and 9.9e-4 rad (worst), the states by
-    5.3e-4 rad at most; ``docs/model.md``)."""
-
-    model: HSVModel
-    grid: EnvelopeGrid = DEFAULT_TRIM_GRID
-    _points: dict = field(default_factory=dict, repr=False)
-
-    def point(self, k: int):
-        """The trim at vertex ``k`` (a TrimPoint) or why there is none (a string)."""
-        if k not in self._points:
-            self._points[k] = _trim_at(self.model, *self.grid.vertex(k))[1]
-        return self._points[k]
-
-    def operating_points(self, mach, altitude) -> tuple[np.ndarray, np.ndarray]:
-        """``x_op (T, n)`` and ``u_op (T, m)`` at each ``(mach, altitude)``; ``ValueError``
-        naming a needed vertex without a trim."""
-        vertex, weight = self.grid.membership(mach, altitude)
-        needed = sorted(set(vertex[weight > 0].tolist()))
-        points = {}
-        for k in needed:
-            point = self.point(k)
-            if isinstance(point, str):
-                m, h = self.grid.vertex(k)
-                raise ValueError(f"the trim table has no trim at Mach {m:g}, {h:.0f} m, which "
-                                 f"the flight needs: {point}")
-            points[k] = point
-        first = points[needed[0]]  # the weights sum to one: some vertex is needed
-        n, m = first.x.size, first.u.size
-        xs, us = np.zeros((self.grid.size, n)), np.zeros((self.grid.size, m))
-        for k, point in points.items():
-            xs[k], us[k] = point.x, point.u
-        w = np.where(weight > 0, weight, 0.0)
-        return (np.einsum("tk,tki->ti", w, xs[vertex]), np.einsum("tk,tki->ti", w, us[vertex]))
-
-
 @dataclass(frozen=True)
 class ScheduledLoop:
     """Trim, linearisation and LQR at every vertex of ``grid`` (``None`` where no trim
@@ -259,7 +101,7 @@ class ScheduledLoop:
                 loops.append(None)
                 reasons[k] = "not designed"
                 continue
-            local, point = _trim_at(model, mach, altitude)
+            local, point = trim_or_reason(model, mach, altitude)
             if isinstance(point, str):
                 loops.append(None)
                 reasons[k] = point
@@ -267,7 +109,7 @@ class ScheduledLoop:
             linear = local.linearize(point)
             loops.append(ClosedLoop(local, point, linear, design_lqr(linear.A, linear.B, Q, R)))
         return cls(grid, model, tuple(loops), reasons,
-                   TrimTable(model, DEFAULT_TRIM_GRID if trim_grid is None else trim_grid))
+                   trim_table(model) if trim_grid is None else TrimTable(model, trim_grid))
 
     @property
     def available(self) -> np.ndarray:
@@ -375,16 +217,19 @@ def common_lyapunov(matrices, *, iterations: int = 10, solver: str = "CLARABEL"
     balanced = [S_inv @ A @ S for A in matrices]
     unit = max(np.linalg.norm(A, 2) for A in balanced)
 
+    X = cp.Variable((n, n), symmetric=True)  # P in the balanced coordinates
+    rate = cp.Parameter(nonneg=True)  # 2 alpha / unit: one problem, re-solved (DPP)
+    constraints = [X >> np.eye(n)]
+    for A in balanced:
+        M = A / unit  # the LMI is homogeneous in P: a scaled one is better conditioned
+        L = X @ M + M.T @ X + rate * X
+        # strict, relative to P: a margin the re-check in the original (badly scaled)
+        # coordinates can still see; an absolute 1e-9 I is lost in their rounding
+        constraints.append(0.5 * (L + L.T) << -STRICTNESS * X)
+    problem = cp.Problem(cp.Minimize(cp.trace(X)), constraints)
+
     def solve(alpha: float):
-        P = cp.Variable((n, n), symmetric=True)
-        constraints = [P >> np.eye(n)]
-        for A in balanced:
-            M = A / unit  # the LMI is homogeneous in P: a scaled one is better conditioned
-            L = P @ M + M.T @ P + (2.0 * alpha / unit) * P
-            # strict, relative to P: a margin the re-check in the original (badly scaled)
-            # coordinates can still see; an absolute 1e-9 I is lost in their rounding
-            constraints.append(0.5 * (L + L.T) << -STRICTNESS * P)
-        problem = cp.Problem(cp.Minimize(cp.trace(P)), constraints)
+        rate.value = 2.0 * alpha / unit
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", UserWarning)
@@ -393,7 +238,7 @@ def common_lyapunov(matrices, *, iterations: int = 10, solver: str = "CLARABEL"
             return None
         if problem.status != cp.OPTIMAL:
             return None
-        value = S_inv.T @ (0.5 * (P.value + P.value.T)) @ S_inv
+        value = S_inv.T @ (0.5 * (X.value + X.value.T)) @ S_inv
         return value if lyapunov_margin(value, matrices, alpha) > 0 else None
 
     best = solve(0.0)
@@ -437,12 +282,21 @@ def certify(name: str, matrices: dict[int, np.ndarray], grid: EnvelopeGrid) -> C
                        min((m for _, m in cells.values()), default=-math.inf), "cells", cells)
 
 
+#: [Hz] how often the flight computer updates the blend (FlightSchedule.schedule_rate)
+SCHEDULE_RATE = 10.0
+
+
 @dataclass(frozen=True, eq=False)
 class FlightSchedule:
     """What a scheduled flight computer blends (the simulator's ``schedule``): the trim
     table ``trims``, the vertices' gains ``K (V, m, n)`` and observer forms (in the
     simulator's observer order; ``None`` at a vertex without a design), on ``grid``.
-    ``condition`` is the flight condition of a scenario without a trajectory."""
+    ``condition`` is the flight condition of a scenario without a trajectory.
+    ``schedule_rate`` [Hz]: the blend of the gain and the observers is updated at this rate
+    (the weights held between updates, a whole number of frames; the operating point is
+    the trim table's at every frame). The flight condition moves little in 0.1 s (Mach
+    0.01 on the trajectories here, 1 % of a cell), and the blend of five observers' four
+    vertices at every frame would cost twice the rest of the flight computer."""
 
     grid: EnvelopeGrid
     trims: TrimTable
@@ -450,6 +304,7 @@ class FlightSchedule:
     forms: tuple
     condition: Trajectory
     reasons: dict = field(default_factory=dict)
+    schedule_rate: float = SCHEDULE_RATE
     _discrete: dict = field(default_factory=dict, repr=False)
 
     def weights(self, trajectory: Trajectory | None, times) -> tuple[np.ndarray, np.ndarray]:
@@ -468,6 +323,12 @@ class FlightSchedule:
                 f"which has no design: {self.reasons.get(int(vertex[t, q]), 'not designed')}")
         weight = np.where(weight > 0, weight, 0.0)
         return vertex, weight
+
+    def update_times(self, times) -> np.ndarray:
+        """The time of the blend in force at each of ``times``: its last update, at the
+        schedule rate."""
+        rate = self.schedule_rate
+        return np.floor(np.asarray(times, float) * rate + 1e-9) / rate
 
     def discrete(self, period: float):
         """The vertices' observers discretised at ``period``, stacked ``(V, O, nz, .)``."""
@@ -513,7 +374,7 @@ class FlightSchedule:
         if tuple(f.name for f in designed) != names:
             raise ValueError(f"the schedule's observers {[f.name for f in designed]} are not "
                              f"the simulator's {list(names)}")
-        vertex, weight = self.weights(scenario.trajectory, frame_times)
+        vertex, weight = self.weights(scenario.trajectory, self.update_times(frame_times))
         stacks, P2, rho, sigma, shift = self.discrete(period)
         x_op, u_op = self.operating_point(scenario.trajectory, frame_times)
         m, n = self.K.shape[1], self.K.shape[2]
@@ -545,7 +406,8 @@ BASELINE = (1.5, 0.5)
 @dataclass(frozen=True)
 class ScheduledScheme(FDIScheme):
     """An FDI scheme blended over the envelope (module docstring): ``schemes`` the vertex
-    schemes (``None`` where none), ``loop`` the scheduled loop, ``certificates`` by observer.
+    schemes (``None`` where none), ``loop`` the scheduled loop, :attr:`certificates` by
+    observer (computed when first asked for: a campaign does not need them).
     The fields of :class:`~smofdi.detection.scheme.FDIScheme` are the reference vertex's.
 
     Detection uses the blended detector's injection against a threshold calibrated on
@@ -557,8 +419,21 @@ class ScheduledScheme(FDIScheme):
 
     loop: ScheduledLoop | None = None
     schemes: tuple = ()
-    certificates: dict = field(default_factory=dict)
     flight: FlightSchedule | None = None
+
+    @functools.cached_property
+    def certificates(self) -> dict[str, Certificate]:
+        """A :class:`Certificate` per observer name (:func:`certify` over the designed
+        vertices)."""
+        out = {}
+        for o, name in enumerate(d.name for d in self.observers()):
+            matrices = {}
+            for k, scheme in enumerate(self.schemes):
+                if scheme is not None:
+                    d = scheme.observers()[o]
+                    matrices[k] = d.A - d.L @ d.C
+            out[name] = certify(name, matrices, self.loop.grid)
+        return out
 
     def simulator(self):
         """The simulator of the scheduled loop (a flight computer blending by frames)."""
@@ -570,7 +445,9 @@ class ScheduledScheme(FDIScheme):
         return self.simulator()
 
     def _weights(self, result):
-        return self.flight.weights(result.scenario.trajectory, result.t)
+        """The blend's weights at each sample, as the flight computer held them."""
+        return self.flight.weights(result.scenario.trajectory,
+                                   self.flight.update_times(result.t))
 
     def residual_vector(self, result) -> np.ndarray:
         """The blended detector's ``nu - E2_eta g_hat_eta``: the per-vertex projection
@@ -645,10 +522,9 @@ class ScheduledScheme(FDIScheme):
 
 
 def schedule_scheme(loop: ScheduledLoop, *, sensors=None, multiple_faults: bool = False,
-                    certify_blend: bool = True, **options) -> ScheduledScheme:
+                    **options) -> ScheduledScheme:
     """The :class:`ScheduledScheme` of ``loop``: :func:`~smofdi.detection.scheme.build_scheme`
-    at every designed vertex (same options everywhere), the flight schedule, and, with
-    ``certify_blend``, a :class:`Certificate` per observer."""
+    at every designed vertex (same options everywhere) and the flight schedule."""
     schemes: list = []
     for local in loop.loops:
         if local is None:
@@ -680,23 +556,15 @@ def schedule_scheme(loop: ScheduledLoop, *, sensors=None, multiple_faults: bool 
     c = loop.model.condition
     flight = FlightSchedule(loop.grid, loop.trims, K, tuple(forms),
                             Trajectory.point(c.mach, c.altitude), dict(loop.reasons))
-    certificates = {}
-    if certify_blend:
-        for o, name in enumerate(names):
-            matrices = {k: s.observers()[o].A - s.observers()[o].L @ s.observers()[o].C
-                        for k, s in enumerate(schemes) if s is not None}
-            certificates[name] = certify(name, matrices, loop.grid)
     fields = {f: getattr(reference, f) for f in ("detector", "bank", "settings", "threshold",
                                                  "unavailable", "position_limit", "pairs")}
-    return ScheduledScheme(**fields, loop=loop, schemes=tuple(schemes),
-                           certificates=certificates, flight=flight)
+    return ScheduledScheme(**fields, loop=loop, schemes=tuple(schemes), flight=flight)
 
 
 def scheduled_scheme_for(model: HSVModel, trajectory: Trajectory | None, duration: float, *,
                          sensors=None, grid: EnvelopeGrid | None = None,
                          multiple_faults: bool = False, mach_offset=(0.0, 0.0),
-                         altitude_offset=(0.0, 0.0), certify_blend: bool = True,
-                         **options) -> ScheduledScheme:
+                         altitude_offset=(0.0, 0.0), **options) -> ScheduledScheme:
     """The scheduled scheme of ``model`` designed at the vertices of ``grid`` (default
     :data:`DEFAULT_GRID`) that a flight along ``trajectory`` (``None``: the model's own
     condition), shifted by any offset in the given ranges, can reach."""
@@ -710,5 +578,4 @@ def scheduled_scheme_for(model: HSVModel, trajectory: Trajectory | None, duratio
                                  altitude.max() + altitude_offset[1])
     loop = ScheduledLoop.design(model, grid, vertices)
     loop.check_vertices(vertices)
-    return schedule_scheme(loop, sensors=sensors, multiple_faults=multiple_faults,
-                           certify_blend=certify_blend, **options)
+    return schedule_scheme(loop, sensors=sensors, multiple_faults=multiple_faults, **options)

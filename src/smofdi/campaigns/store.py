@@ -19,7 +19,8 @@ from .config import CampaignConfig
 
 __all__ = ["CampaignStore", "chunk_ids", "typed_rows"]
 
-_FLOATS = ("size", "onset", "size2", "onset2", "eta_amplitude", "mass_scale", "t_end",
+_FLOATS = ("size", "onset", "size2", "onset2", "eta_amplitude", "mass_scale", "mach_offset",
+           "altitude_offset", "t_end",
            "detection_time", "delay",
            "isolation_confidence", "lambda_hat", "offset_hat", "estimate_error",
            "estimate_relative_error", "sliding_lost_fraction", "peak_before",
@@ -41,7 +42,8 @@ def chunk_ids(config: CampaignConfig, runs: int) -> list[tuple[int, range]]:
 #: every column of a result row, in the stored order: the draws, then the outcome
 COLUMNS = ("run", "kind", "actuator", "size", "onset", "kind2", "actuator2", "size2", "onset2",
            *(f"x0_{j}" for j in range(6)),
-           "eta_amplitude", "mass_scale", "noise_seed", "status", "message", "t_end",
+           "eta_amplitude", "mass_scale", "mach_offset", "altitude_offset", "noise_seed",
+           "status", "message", "t_end",
            "detected", "detection_time", "delay", "false_alarm", "missed",
            "isolated_actuator", "isolation_confidence", "candidates", "isolated_actuators",
            "correct_isolation", "ambiguous_isolation", "estimate_kind", "kind_correct",

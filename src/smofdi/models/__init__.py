@@ -2,6 +2,7 @@
 linearisation, and the paper's printed linear model."""
 
 from .aero import AeroSet, PolynomialTable, load_aero
+from .envelope import EnvelopeGrid, TrimTable
 from .hsv import INPUT_NAMES, PAPER_C, PAPER_D, STATE_NAMES, FlightCondition, HSVModel
 from .linearize import LinearModel, linearize
 from .trajectory import Trajectory, parse_trajectory
@@ -11,5 +12,6 @@ from .vehicle import Vehicle, load_vehicle
 __all__ = [
     "AeroSet", "PolynomialTable", "load_aero", "HSVModel", "FlightCondition", "STATE_NAMES",
     "INPUT_NAMES", "LinearModel", "linearize", "PAPER_C", "PAPER_D", "TrimPoint", "TrimSpec",
-    "trim", "Vehicle", "load_vehicle", "Trajectory", "parse_trajectory",
+    "trim", "Vehicle", "load_vehicle", "Trajectory", "parse_trajectory", "EnvelopeGrid",
+    "TrimTable",
 ]

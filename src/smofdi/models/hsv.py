@@ -25,7 +25,7 @@ cruise point, as in the paper.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -46,7 +46,8 @@ from .aero import (
 )
 from .vehicle import Vehicle, load_vehicle
 
-__all__ = ["HSVModel", "FlightCondition", "STATE_NAMES", "INPUT_NAMES", "hsv_rhs", "PAPER_C",
+__all__ = ["HSVModel", "FlightCondition", "STATE_NAMES", "INPUT_NAMES", "hsv_rhs",
+           "hsv_rhs_scaled", "P_RATE", "PAPER_C",
            "PAPER_D", "RHSScratch", "rhs_scratch"]
 
 STATE_NAMES = ("omega_x", "omega_y", "omega_z", "alpha", "beta", "gamma_v")
@@ -112,6 +113,14 @@ def hsv_rhs(x, u, params, table, scratch, out):  # pragma: no cover
     ``table`` is a :class:`~smofdi.models.aero.TermTable` (the coefficient polynomials),
     ``scratch`` an :class:`RHSScratch` of the same dtype as ``x``; nothing is allocated.
     """
+    hsv_rhs_scaled(x, u, params, table, scratch, out, 1.0)
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def hsv_rhs_scaled(x, u, params, table, scratch, out, rate_scale):  # pragma: no cover
+    """:func:`hsv_rhs` with the rates of the coefficients' monomials scaled by
+    ``rate_scale`` (``params[P_RATE]`` at another speed than the table's; the literal 1 of
+    :func:`hsv_rhs` is folded away by the compiler)."""
     v, c = scratch.variables, scratch.coefficients
     wx, wy, wz, alpha, beta, gamma = x[0], x[1], x[2], x[3], x[4], x[5]
     v[0] = params[P_MACH]
@@ -121,9 +130,9 @@ def hsv_rhs(x, u, params, table, scratch, out):  # pragma: no cover
     v[4] = u[1]
     v[5] = u[2]
     v[6] = u[3]
-    v[7] = wx * params[P_RATE]
-    v[8] = wy * params[P_RATE]
-    v[9] = wz * params[P_RATE]
+    v[7] = wx * rate_scale
+    v[8] = wy * rate_scale
+    v[9] = wz * rate_scale
     evaluate_terms(v, table, scratch.terms, c)  # eq. (3)
     mass = params[P_MASS]
     jxx, jyy, jzz = params[P_JXX], params[P_JYY], params[P_JZZ]
@@ -162,7 +171,8 @@ class HSVModel:
     euler_terms : str  ``"paper"`` (eq. (1) as printed) or ``"standard"``
     table : PolynomialTable  the coefficient set compiled for this condition (Mach free)
     params : (10,) ndarray  parameter vector of :func:`hsv_rhs`
-    flight_table : PolynomialTable  ``table`` at the cruise Mach number (used by the dynamics)
+    flight_table : PolynomialTable  the table the dynamics evaluate: ``table`` at the cruise
+        Mach number (``table`` itself for a model moved by :meth:`at`)
     """
 
     vehicle: Vehicle
@@ -268,8 +278,6 @@ class HSVModel:
     def with_vehicle(self, vehicle: Vehicle) -> HSVModel:
         """The same coefficient set and flight condition for another mass and inertia (a
         dispersed plant); the compiled coefficient tables are reused."""
-        from dataclasses import replace
-
         if (vehicle.S, vehicle.L, vehicle.tails) != (self.vehicle.S, self.vehicle.L,
                                                       self.vehicle.tails):
             return HSVModel.build(vehicle, self.aero, mach=self.condition.mach,
@@ -295,19 +303,38 @@ class HSVModel:
         mach = np.atleast_1d(np.asarray(mach, float))
         altitude = np.broadcast_to(np.asarray(altitude, float), mach.shape)
         v = self.vehicle
+        table_speed = self.params[P_V] * self.params[P_RATE]  # the speed the table is for
+        # the atmosphere once per distinct altitude (a level flight has one)
+        levels, where = np.unique(altitude, return_inverse=True)
+        air = [evaluate_atmosphere(self.condition.atmosphere, float(h)) for h in levels]
+        density = np.array([a.density for a in air])[where]
+        sound = np.array([a.speed_of_sound for a in air])[where]
+        velocity = mach * sound
+        q = 0.5 * density * velocity**2
         out = np.repeat(self.params[None, :], mach.size, axis=0)
+        out[:, P_V] = velocity
+        out[:, P_QS] = q * v.S
+        out[:, P_QSL] = q * v.S * v.L
+        out[:, P_G] = v.mass * v.g0 * (v.r0 / (v.r0 + altitude)) ** 2  # eq. (2)
+        out[:, P_MACH] = mach
         speed_dependent = self.aero.format != "paper"
-        for k, (m, h) in enumerate(zip(mach, altitude, strict=True)):
-            air = evaluate_atmosphere(self.condition.atmosphere, float(h))
-            velocity = m * air.speed_of_sound
-            q = 0.5 * air.density * velocity**2
-            out[k, P_V] = velocity
-            out[k, P_QS] = q * v.S
-            out[k, P_QSL] = q * v.S * v.L
-            out[k, P_G] = v.mass * v.g0 * (v.r0 / (v.r0 + h)) ** 2  # eq. (2)
-            out[k, P_MACH] = m
-            out[k, P_RATE] = self.condition.velocity / velocity if speed_dependent else 1.0
+        out[:, P_RATE] = table_speed / velocity if speed_dependent else 1.0
         return out
+
+    def at(self, mach: float, altitude: float) -> HSVModel:
+        """This vehicle at another flight condition, reusing the compiled coefficient table
+        (its rates scaled by :data:`P_RATE`, the Mach number an input of the table): the
+        dynamics of :meth:`with_condition` to rounding, without compiling a table (a trim
+        at many conditions). ``ValueError`` outside the coefficient set's Mach range."""
+        mach, altitude = float(mach), float(altitude)
+        self.aero.check_range(mach)
+        params = self.parameters_at(mach, altitude)[0]
+        params.setflags(write=False)
+        air = evaluate_atmosphere(self.condition.atmosphere, altitude)
+        condition = FlightCondition(mach, altitude, float(params[P_V]), air.density,
+                                    0.5 * air.density * float(params[P_V]) ** 2,
+                                    float(params[P_G]), self.condition.atmosphere)
+        return replace(self, condition=condition, params=params, flight_table=self.table)
 
     # ------------------------------------------------------------------ evaluation
     def rhs(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -316,8 +343,8 @@ class HSVModel:
         dtype = np.complex128 if (np.iscomplexobj(x) or np.iscomplexobj(u)) else np.float64
         table = self.flight_table.grouped
         out = np.empty(N_STATES, dtype=dtype)
-        hsv_rhs(np.asarray(x, dtype), np.asarray(u, dtype), self.params, table,
-                rhs_scratch(table, dtype), out)
+        hsv_rhs_scaled(np.asarray(x, dtype), np.asarray(u, dtype), self.params, table,
+                       rhs_scratch(table, dtype), out, self.params[P_RATE])
         return out
 
     def dynamics(self, t: float, x, u) -> np.ndarray:

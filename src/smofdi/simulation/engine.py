@@ -31,14 +31,16 @@ import numpy as np
 
 from ..faults import ActuatorLimits, Fault, Stuck
 from ..models.aero import TermTable
+from ..models.envelope import trim_table
 from ..models.hsv import (
     INPUT_NAMES,
     N_STATES,
+    P_RATE,
     PAPER_C,
     PAPER_D,
     STATE_NAMES,
     HSVModel,
-    hsv_rhs,
+    hsv_rhs_scaled,
     rhs_scratch,
 )
 from ..models.trim import TrimPoint
@@ -578,12 +580,15 @@ def _buffers(pk: PackedLoop, plant, observers: int, ns: int, method: Tableau):
 
 
 # ------------------------------------------------------------------ the HSV
-def hsv_plant(model: HSVModel) -> HSVPlant:
-    """The compiled record of ``model`` (its table at the cruise Mach number)."""
+def hsv_plant(model: HSVModel) -> HSVPlant | TrajectoryHSVPlant:
+    """The compiled record of ``model`` (its table at the cruise Mach number); a model moved
+    by :meth:`HSVModel.at` (rates scaled) flies as a one-row trajectory plant."""
     t = model.flight_table.grouped
-    return HSVPlant(kernel_array(model.params), TermTable(
-        kernel_array(t.poly), kernel_array(t.degree_count, np.int64),
-        kernel_array(t.index, np.int64)))
+    table = TermTable(kernel_array(t.poly), kernel_array(t.degree_count, np.int64),
+                      kernel_array(t.index, np.int64))
+    if model.params[P_RATE] != 1.0:
+        return TrajectoryHSVPlant(kernel_array(model.params[None, :]), 0.0, 1.0, table)
+    return HSVPlant(kernel_array(model.params), table)
 
 
 @dataclass(frozen=True)
@@ -662,17 +667,19 @@ class Simulator(ClosedLoopRunner):
 
     def run_faults(self, scenario: Scenario) -> tuple[Fault, ...]:
         """Along a trajectory the trim moves, so a stuck value given from the trim holds the
-        surface at that value from the trim of the flight condition at the fault's onset
-        (the plant's own trim there, whatever the flight computer's operating point)."""
+        surface at that value from the trim of the flight condition at the fault's onset:
+        the plant's own trim there, from its trim table (:func:`smofdi.models.envelope.
+        trim_table`, the scheduled flight computer's when it has one; within 7.1e-4 rad of
+        the exact trim, 1.2e-4 rad median)."""
         if scenario.trajectory is None:
             return scenario.faults
+        table = self.schedule.trims if self.schedule is not None else trim_table(self.model)
         faults = []
         for fault in scenario.faults:
             if isinstance(fault, Stuck) and not fault.absolute:
-                mach, altitude = scenario.trajectory.at(fault.start)
-                trim = trim_at(self.model, float(mach), float(altitude))
+                _, u_op = table.operating_points(*scenario.trajectory.at(fault.start))
                 fault = replace(fault, absolute=True,
-                                value=fault.value + float(trim.u[fault.actuator - 1]))
+                                value=fault.value + float(u_op[0, fault.actuator - 1]))
             faults.append(fault)
         return tuple(faults)
 
@@ -693,8 +700,9 @@ class Simulator(ClosedLoopRunner):
         def dynamics(t, x, u):
             mach, altitude = trajectory.at(t)
             out = np.empty(N_STATES)
-            hsv_rhs(np.asarray(x, float), np.asarray(u, float),
-                    model.parameters_at(mach, altitude)[0], table, scratch, out)
+            params = model.parameters_at(mach, altitude)[0]
+            hsv_rhs_scaled(np.asarray(x, float), np.asarray(u, float), params, table, scratch,
+                           out, params[P_RATE])
             return out
         return dynamics
 
@@ -704,24 +712,6 @@ TRAJECTORY_STEP = 0.02
 
 
 _TRAJECTORY_PLANTS: dict = {}
-_TRIMS: dict = {}
-
-
-def trim_at(model: HSVModel, mach: float, altitude: float) -> TrimPoint:
-    """The trim of ``model``'s vehicle at ``(mach, altitude)`` (computed once per model and
-    condition)."""
-    key = (id(model.table), model.params.tobytes(), round(mach, 12), round(altitude, 9))
-    if key not in _TRIMS:
-        if len(_TRIMS) >= 1024:
-            _TRIMS.pop(next(iter(_TRIMS)))
-        if (mach, altitude) == (model.condition.mach, model.condition.altitude):
-            local = model
-        else:
-            local = model.with_condition(mach=mach, altitude=altitude)
-        _TRIMS[key] = local.trim()
-    return _TRIMS[key]
-
-
 def _trajectory_table(model: HSVModel, trajectory, duration: float) -> TrajectoryHSVPlant:
     count = int(math.ceil(duration / TRAJECTORY_STEP)) + 1
     mach, altitude = trajectory.at(np.arange(count) * TRAJECTORY_STEP)

@@ -22,7 +22,7 @@ import numpy as np
 from numba.extending import overload
 
 from ..models.aero import TermTable
-from ..models.hsv import hsv_rhs, rhs_scratch
+from ..models.hsv import P_RATE, hsv_rhs, hsv_rhs_scaled, rhs_scratch
 
 __all__ = ["HSVPlant", "TrajectoryHSVPlant", "TrajectoryScratch", "LinearPlant", "LinearScratch",
            "plant_derivative", "plant_scratch"]
@@ -100,7 +100,7 @@ def _plant_derivative(plant, scratch, t, x, u, out):  # pragma: no cover - compi
             params = scratch.params
             for q in range(params.shape[0]):
                 params[q] = (1.0 - w) * table[i, q] + w * table[j, q]
-            hsv_rhs(x, u, params, plant.table, scratch.rhs, out)
+            hsv_rhs_scaled(x, u, params, plant.table, scratch.rhs, out, params[P_RATE])
         return trajectory
     if kind is LinearPlant:
         def linear(plant, scratch, t, x, u, out):  # xdot = A x + B u
