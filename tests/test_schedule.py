@@ -374,3 +374,12 @@ def test_cli_simulates_a_scheduled_trajectory(capsys):
     assert payload["scheduled"] and payload["trajectory"][1] == [14.0, 15.4, 33528.0]
     assert payload["isolated_actuators"] == [2]
     assert 10.0 <= payload["detection_time"] <= 10.3
+
+
+def test_calibration_without_a_completed_run_says_why(scheduled):
+    """A scheduled loop asked to run without frames fails every calibration run; the
+    calibration's error carries the runs' own reason."""
+    scheme, simulator, tr = scheduled
+    failed = simulator.run_batch([Scenario(duration=1.0, trajectory=tr)] * 2, workers=1)
+    with pytest.raises(ValueError, match="runs by frames"):
+        scheme.calibrate(failed)

@@ -529,6 +529,10 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.scheduled:
         from .schedule import scheduled_scheme_for
 
+        if not scenario.sensors.discrete:
+            raise ValueError("--scheduled runs the observers by frames: leave out "
+                             "--observer continuous")
+
         scheme = scheduled_scheme_for(model, scenario.trajectory, args.duration,
                                       sensors=scenario.sensors,
                                       multiple_faults=args.multiple_faults)

@@ -351,9 +351,13 @@ class _Thresholded:
 
         ``reference`` [rad] is the command RMS at which the adaptive threshold doubles.
         """
-        results = [r for r in results if r.status.value == "completed"]
-        if not results:
-            raise ValueError("calibration needs at least one completed fault-free run")
+        results = list(results)
+        completed = [r for r in results if r.status.value == "completed"]
+        if not completed:
+            why = next((f" (the first ended {r.status.value}: {r.message})" for r in results
+                        if r.message), "")
+            raise ValueError(f"calibration needs at least one completed fault-free run{why}")
+        results = completed
         if any(r.scenario is not None and r.scenario.faults for r in results):
             raise ValueError("calibration runs must be fault-free")
         ref = reference if adaptive else np.inf

@@ -123,11 +123,13 @@ class Trajectory:
 
 def parse_trajectory(text: str) -> Trajectory:
     """``"T:MACH:ALT,T:MACH:ALT,..."`` (time s, Mach, altitude m) as a :class:`Trajectory`;
-    a single ``MACH:ALT`` or ``T:MACH:ALT`` is a fixed condition."""
+    a single ``MACH:ALT`` or ``T:MACH:ALT`` is a fixed condition (with several breakpoints
+    each needs its time)."""
     rows = []
-    for k, part in enumerate(str(text).replace(" ", "").split(",")):
+    parts = str(text).replace(" ", "").split(",")
+    for k, part in enumerate(parts):
         fields = part.split(":")
-        if len(fields) == 2:
+        if len(fields) == 2 and len(parts) == 1:  # MACH:ALT, a fixed condition
             fields = ["0", *fields]
         if len(fields) != 3:
             raise ValueError(f"trajectory breakpoint {k + 1} {part!r}: write TIME:MACH:ALTITUDE "
