@@ -524,8 +524,7 @@ def _simulate(args: argparse.Namespace) -> int:
     model = model_from_args(args)
     if scenario.trajectory is not None:
         scenario.trajectory.check(model.aero, model.condition.atmosphere)
-    loop = closed_loop(model)
-    scheme = None
+    loop = scheme = None
     if args.scheduled:
         from .schedule import scheduled_scheme_for
 
@@ -536,6 +535,8 @@ def _simulate(args: argparse.Namespace) -> int:
         scheme = scheduled_scheme_for(model, scenario.trajectory, args.duration,
                                       sensors=scenario.sensors,
                                       multiple_faults=args.multiple_faults)
+    else:
+        loop = closed_loop(model)
     scheme, simulator = calibrated_scheme(loop, runs=args.calibration_runs,
                                           rng=_streams(args.seed)[0],
                                           maneuver=args.maneuver, duration=args.duration,

@@ -29,8 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .closed_loop import closed_loop
-from .detection.calibration import calibration_scenarios
-from .detection.scheme import build_scheme
+from .detection.calibration import calibrated_scheme, calibration_scenarios
 from .faults import Stuck
 from .models.hsv import HSVModel
 from .models.trajectory import Trajectory, parse_trajectory
@@ -123,11 +122,8 @@ def envelope_map(out, settings: EnvelopeSettings | None = None, model: HSVModel 
         trajectory.check(model.aero, model.condition.atmosphere)
     # the single-point scheme, designed and calibrated at the model's own condition
     say("designing the single-point scheme")
-    loop = closed_loop(model)
-    single = build_scheme(loop.linear, sensors=s.sensors, position_limit=loop.position_limit)
-    single_sim = single.simulator_for(loop)
-    single = single.calibrate(single_sim.run_batch(calibration_scenarios(
-        s.calibration_runs, rng, duration=s.duration, sensors=s.sensors)))
+    single, single_sim = calibrated_scheme(closed_loop(model), runs=s.calibration_runs,
+                                           rng=rng, duration=s.duration, sensors=s.sensors)
     # the scheduled one over the whole grid
     say(f"designing the scheduled scheme at {s.grid.size} vertices")
     scheduled_loop = ScheduledLoop.design(model, s.grid)
@@ -137,11 +133,10 @@ def envelope_map(out, settings: EnvelopeSettings | None = None, model: HSVModel 
     points = [(m, h) for m in s.mach for h in s.altitude]
     trimmed = {}
     for m, h in points:
-        x_ok = s.grid.contains(m, h)
-        try:
+        try:  # outside the grid, or a cell or trim-table vertex without a trim: not flown
             scheduled.flight.weights(Trajectory.point(m, h), [0.0])
             scheduled.flight.operating_point(Trajectory.point(m, h), [0.0])
-            trimmed[(m, h)] = bool(x_ok)
+            trimmed[(m, h)] = True
         except ValueError as exc:
             trimmed[(m, h)] = " ".join(str(exc).split())
     flown = [p for p in points if trimmed[p] is True]
@@ -194,7 +189,7 @@ def _payload(s, model, points, trimmed, results, along, scheduled, single, elaps
             if trimmed[p] is True:
                 row.update(results[name][p])
             else:
-                row["no_trim"] = trimmed[p] if isinstance(trimmed[p], str) else "outside grid"
+                row["no_trim"] = trimmed[p]
             rows.append(row)
         return rows
 

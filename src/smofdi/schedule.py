@@ -111,10 +111,6 @@ class ScheduledLoop:
         return cls(grid, model, tuple(loops), reasons,
                    trim_table(model) if trim_grid is None else TrimTable(model, trim_grid))
 
-    @property
-    def available(self) -> np.ndarray:
-        return np.array([loop is not None for loop in self.loops])
-
     def reference(self) -> int:
         """The designed vertex nearest to the model's own condition (Mach, then altitude
         scaled by the grid's spacing)."""
@@ -321,7 +317,6 @@ class FlightSchedule:
                 f"at t = {np.atleast_1d(times)[t]:g} s the trajectory (Mach {mach[t]:g}, "
                 f"{altitude[t]:.0f} m) needs the schedule's vertex Mach {m:g}, {h:.0f} m, "
                 f"which has no design: {self.reasons.get(int(vertex[t, q]), 'not designed')}")
-        weight = np.where(weight > 0, weight, 0.0)
         return vertex, weight
 
     def update_times(self, times) -> np.ndarray:

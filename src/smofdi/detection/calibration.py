@@ -67,7 +67,7 @@ def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver: st
     observers by frames the scheme is designed for that frame rate; with
     ``multiple_faults`` the bank has pair observers (a second fault on another actuator,
     :meth:`FDIScheme.second_fault`). A :class:`smofdi.schedule.ScheduledScheme` given as
-    ``scheme`` flies with its own scheduled simulator."""
+    ``scheme`` flies with its own scheduled simulator (``loop`` may then be ``None``)."""
     scheme = scheme or build_scheme(loop.linear, sensors=sensors,
                                     position_limit=loop.position_limit,
                                     multiple_faults=multiple_faults)

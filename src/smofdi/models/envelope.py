@@ -17,7 +17,6 @@ import numpy as np
 
 from ..errors import TrimError
 from .hsv import HSVModel
-from .trajectory import Trajectory
 
 __all__ = ["EnvelopeGrid", "TrimTable", "DEFAULT_TRIM_GRID", "trim_or_reason", "trim_table"]
 
@@ -89,14 +88,6 @@ class EnvelopeGrid:
         na = len(self.altitude)
         return sorted({a * na + b for a in ia for b in ib})
 
-    def used_vertices(self, trajectory: Trajectory, duration: float) -> list[int]:
-        """The vertices with a positive weight somewhere along ``trajectory`` over
-        ``[0, duration]`` (the cells it crosses)."""
-        times = np.union1d(np.linspace(0.0, duration, 2001),
-                           [t for t in trajectory.time if t <= duration])
-        vertex, weight = self.membership(*trajectory.at(times))
-        return sorted(set(vertex[weight > 0].tolist()))
-
     def to_dict(self) -> dict:
         return {"mach": list(self.mach), "altitude": list(self.altitude)}
 
@@ -129,12 +120,13 @@ def trim_or_reason(model: HSVModel, mach: float, altitude: float, rebuild: bool 
     reason there is none (a string). ``rebuild``: a model compiled for that condition (a
     design vertex), else the same table moved there (:meth:`HSVModel.at`, a trim table)."""
     limit = model.vehicle.position_limit
+    local = None
     try:
         local = (model.with_condition(mach=mach, altitude=altitude) if rebuild
                  else model.at(mach, altitude))
         point = local.trim()
     except (TrimError, ValueError) as exc:
-        return local if "local" in locals() else None, " ".join(str(exc).split())
+        return local, " ".join(str(exc).split())
     if np.max(np.abs(point.u)) > limit:
         return local, (f"the trim needs a deflection of "
                        f"{math.degrees(np.max(np.abs(point.u))):.1f} deg, past the surfaces' "
@@ -187,8 +179,8 @@ class TrimTable:
         xs, us = np.zeros((self.grid.size, n)), np.zeros((self.grid.size, m))
         for k, point in points.items():
             xs[k], us[k] = point.x, point.u
-        w = np.where(weight > 0, weight, 0.0)
-        return (np.einsum("tk,tki->ti", w, xs[vertex]), np.einsum("tk,tki->ti", w, us[vertex]))
+        return (np.einsum("tk,tki->ti", weight, xs[vertex]),
+                np.einsum("tk,tki->ti", weight, us[vertex]))
 
 
 

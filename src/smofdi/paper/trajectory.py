@@ -15,8 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..closed_loop import ClosedLoop
-from ..detection.calibration import calibration_scenarios
-from ..detection.scheme import build_scheme
+from ..detection.calibration import calibrated_scheme, calibration_scenarios
 from ..faults import Stuck
 from ..models.trajectory import parse_trajectory
 from ..schedule import scheduled_scheme_for
@@ -57,14 +56,11 @@ def run_trajectory_study(loop: ClosedLoop, *, calibration_runs: int = 40, seed: 
     trajectory = parse_trajectory(TRAJECTORY)
     fault = fault or Stuck(3, 12.0, 20.0, value=0.006)
     rng = np.random.default_rng(seed)
-    single = build_scheme(loop.linear, sensors=SENSORS, position_limit=loop.position_limit)
-    single_sim = single.simulator_for(loop)
-    single = single.calibrate(single_sim.run_batch(calibration_scenarios(
-        calibration_runs, rng, sensors=SENSORS)))
-    scheduled = scheduled_scheme_for(loop.model, trajectory, 20.0, sensors=SENSORS)
-    scheduled_sim = scheduled.simulator()
-    scheduled = scheduled.calibrate(scheduled_sim.run_batch(calibration_scenarios(
-        calibration_runs, rng, sensors=SENSORS, trajectory=trajectory)))
+    single, single_sim = calibrated_scheme(loop, runs=calibration_runs, rng=rng,
+                                           sensors=SENSORS)
+    scheduled, scheduled_sim = calibrated_scheme(
+        loop, runs=calibration_runs, rng=rng, sensors=SENSORS, trajectory=trajectory,
+        scheme=scheduled_scheme_for(loop.model, trajectory, 20.0, sensors=SENSORS))
     flight = calibration_scenarios(1, rng, sensors=SENSORS, trajectory=trajectory)[0]
     cases = {"fault-free": flight, "faulty": replace(flight, faults=(fault,))}
     runs = {}

@@ -348,9 +348,10 @@ def apply_schedule(schedule, j, loop, frames):  # pragma: no cover - compiled on
 
 @overload(apply_schedule)
 def _apply_schedule(schedule, j, loop, frames):  # pragma: no cover - compiled only
-    """For a :class:`~smofdi.simulation.records.ScheduleRecord`: the operating point, gain
-    and discrete-time observers of frame ``j`` as the weighted sum over its vertices,
-    written into the run's own loop and bank records. The observers work in deviations
+    """For a :class:`~smofdi.simulation.records.ScheduleRecord`: the operating point of
+    frame ``j`` (the trim table's), and the gain and discrete-time observers as the
+    weighted sum over its vertices when its weights differ from the last frame's, written
+    into the run's own loop and bank records. The observers work in deviations
     from the operating point, so when it moves by ``(dx, du)`` their states, the last
     measurements and the last command are re-expressed about the new one (``z -= Hz^+ dx``,
     ``y -= C dx``, ``u -= du``) before the update. ``None``: nothing (compiled away)."""

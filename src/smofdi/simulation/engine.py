@@ -580,12 +580,18 @@ def _buffers(pk: PackedLoop, plant, observers: int, ns: int, method: Tableau):
 
 
 # ------------------------------------------------------------------ the HSV
+def term_table(table) -> TermTable:
+    """The grouped polynomials of a :class:`~smofdi.models.aero.PolynomialTable` as the
+    compiled loop reads them."""
+    t = table.grouped
+    return TermTable(kernel_array(t.poly), kernel_array(t.degree_count, np.int64),
+                     kernel_array(t.index, np.int64))
+
+
 def hsv_plant(model: HSVModel) -> HSVPlant | TrajectoryHSVPlant:
     """The compiled record of ``model`` (its table at the cruise Mach number); a model moved
     by :meth:`HSVModel.at` (rates scaled) flies as a one-row trajectory plant."""
-    t = model.flight_table.grouped
-    table = TermTable(kernel_array(t.poly), kernel_array(t.degree_count, np.int64),
-                      kernel_array(t.index, np.int64))
+    table = term_table(model.flight_table)
     if model.params[P_RATE] != 1.0:
         return TrajectoryHSVPlant(kernel_array(model.params[None, :]), 0.0, 1.0, table)
     return HSVPlant(kernel_array(model.params), table)
@@ -712,14 +718,13 @@ TRAJECTORY_STEP = 0.02
 
 
 _TRAJECTORY_PLANTS: dict = {}
+
+
 def _trajectory_table(model: HSVModel, trajectory, duration: float) -> TrajectoryHSVPlant:
     count = int(math.ceil(duration / TRAJECTORY_STEP)) + 1
     mach, altitude = trajectory.at(np.arange(count) * TRAJECTORY_STEP)
-    t = model.table.grouped
-    return TrajectoryHSVPlant(
-        kernel_array(model.parameters_at(mach, altitude)), 0.0, TRAJECTORY_STEP,
-        TermTable(kernel_array(t.poly), kernel_array(t.degree_count, np.int64),
-                  kernel_array(t.index, np.int64)))
+    return TrajectoryHSVPlant(kernel_array(model.parameters_at(mach, altitude)), 0.0,
+                              TRAJECTORY_STEP, term_table(model.table))
 
 
 def trajectory_plant(model: HSVModel, trajectory, duration: float) -> TrajectoryHSVPlant:

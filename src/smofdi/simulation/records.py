@@ -124,13 +124,15 @@ class GridRecord(NamedTuple):
 
 class ScheduleRecord(NamedTuple):
     """A scheduled flight computer (:func:`smofdi.simulation.core.apply_schedule`): at frame
-    ``j`` the operating point, the LQR gain and the discrete-time observers are the blend
-    ``sum_q weight[j, q] M[vertex[j, q]]`` of their values at the grid vertices (a
-    TS-fuzzy blend; four vertices of a Mach x altitude cell, weights summing to one).
+    ``j`` the operating point is the trim table's ``x_op[j], u_op[j]``, and the LQR gain and
+    the discrete-time observers are the blend ``sum_q weight[j, q] M[vertex[j, q]]`` of
+    their values at the grid vertices (a TS-fuzzy blend; four vertices of a Mach x altitude
+    cell, weights summing to one, held between the schedule's updates).
 
-    vertex, weight (frames, 4)   x_op (V, n), u_op (V, m), K (V, m, n): the vertices' trims
-    and gains   F, Bu, Ky, Gn, Ky1 (V, observers, nz, .), P2 (V, observers, p, p), rho,
-    sigma (V, observers): the vertices' discretised observers, as in :class:`FrameRecord`
+    vertex, weight (frames, 4)   x_op (frames, n), u_op (frames, m): the operating point at
+    each frame   K (V, m, n): the vertices' gains   F, Bu, Ky, Gn, Ky1 (V, observers, nz,
+    .), P2 (V, observers, p, p), rho, sigma (V, observers): the vertices' discretised
+    observers, as in :class:`FrameRecord`
     shift (observers, nz, n): the map from a change of the operating point to the change of
     each observer's state (``Hz^+``)   delta (n + m,): scratch
     """
