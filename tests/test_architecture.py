@@ -20,6 +20,7 @@ STAGES = [
     {"closed_loop"},
     {"detection"},
     {"schedule"},
+    {"ftc"},
     {"campaigns"},
     {"envelope"},
     {"paper"},

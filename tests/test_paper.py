@@ -77,7 +77,21 @@ def test_paper_writes_every_figure_report_and_audit(paper_output):
         assert np.std(image[..., :3]) > 0.05, name
     assert "## 5b. Under sensor noise, sampled at 100 Hz" in text
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 2 * len(FIGURES) + len(noisy) + 1
+    # the figures, the noisy ones, the trajectory's and the two fault-tolerant runs
+    assert html.count("data:image/png;base64,") == 2 * len(FIGURES) + len(noisy) + 3
+    # the fault-tolerant section: input 3 stuck diverges without FTC on the own model and
+    # flies on with it; the printed model's surfaces cannot hold its trim, and say so
+    assert "## 5d. Input 3 stuck: fault-tolerant control" in text
+    ftc = json.loads((out / "results.json").read_text())["ftc"]
+    own = ftc["own"]
+    assert own["without_ftc"]["status"] == "diverged"
+    assert own["with_ftc"]["status"] == "completed"
+    assert max(own["with_ftc"]["attitude_error_max"]) < 0.01
+    assert own["ftc"]["actuator"] == [3] and own["ftc"]["feasible"]
+    assert 0 < own["ftc"]["engaged_at"] - own["detection_time"] <= 0.5
+    printed = ftc["paper-linear"]["ftc"]
+    assert printed["feasible"] is False and printed["moment_deficit_norm"] > 1e-3
+    assert printed["engaged_at"] is None and printed["reason"] == "infeasible"
     # the trajectory section: the single-point scheme alarms without a fault, the
     # scheduled one does not, and isolates the stuck rudder
     assert "## 5c. Along a trajectory" in text
@@ -100,7 +114,7 @@ def test_paper_writes_every_figure_report_and_audit(paper_output):
 def test_paper_results_hold_for_every_case(paper_output):
     out, _ = paper_output
     results = json.loads((out / "results.json").read_text())
-    assert set(results) == {"own", "own-sensors", "paper-linear", "trajectory"}
+    assert set(results) == {"own", "own-sensors", "paper-linear", "trajectory", "ftc"}
     own = results["own"]
     assert own["no_fault"]["detected"] is False and own["no_fault"]["status"] == "completed"
     for i in (1, 2, 3, 4):

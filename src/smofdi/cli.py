@@ -448,6 +448,10 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
                        help="schedule trim, LQR and the observer bank over the envelope "
                             "grid (a TS-fuzzy SMO bank run by frames; 100 Hz noise-free "
                             "sampled sensors unless --frame-rate/--noise say otherwise)")
+    group.add_argument("--ftc", action="store_true",
+                       help="fault-tolerant control: after an isolated fault, re-allocate the "
+                            "LQR's moments over the surfaces left (the JSON gains 'ftc'; "
+                            "--plot then shows the run with and without it)")
     group.add_argument("--calibration-runs", type=_integer(1), default=40,
                        help="fault-free runs that calibrate the detection threshold (40)")
     group.add_argument("--multiple-faults", action="store_true",
@@ -544,8 +548,21 @@ def _simulate(args: argparse.Namespace) -> int:
                                           sensors=scenario.sensors,
                                           multiple_faults=args.multiple_faults,
                                           scheme=scheme, trajectory=scenario.trajectory)
-    result = simulator.run(scenario)
-    diagnosis = scheme.diagnose(result)
+    outcome = None
+    if args.ftc:
+        from .ftc import FaultTolerantLoop
+
+        if args.scheduled:
+            raise ValueError("--ftc runs on a loop designed at one flight condition: leave "
+                             "out --scheduled")
+        outcome = FaultTolerantLoop.of(scheme, simulator, loop.linear, lqr=loop.lqr).run(scenario)
+        result, diagnosis = outcome.result, outcome.diagnosis
+    else:
+        result = simulator.run(scenario)
+        diagnosis = scheme.diagnose(result)
+    from .ftc import attitude_error
+
+    rms, largest = attitude_error(result)
     payload = {
         "status": result.status.value,
         "message": result.message,
@@ -563,8 +580,16 @@ def _simulate(args: argparse.Namespace) -> int:
         "trajectory": scenario.trajectory.to_dict()["points"] if scenario.trajectory else None,
         "scheduled": bool(args.scheduled),
         **diagnosis.to_dict(scenario.faults),
+        # over the last 5 s, on alpha, beta, gamma_v [rad] (null: the run was shorter)
+        "attitude_error_rms": None if np.isnan(rms[0]) else rms.tolist(),
+        "attitude_error_max": None if np.isnan(largest[0]) else largest.tolist(),
+        "ftc": outcome.to_dict() if outcome is not None else None,
     }
-    if args.plot:
+    if args.plot and outcome is not None:
+        from .plots import figure_ftc
+
+        figure_ftc(outcome, args.plot)
+    elif args.plot:
         _plot_run(result, args.plot, diagnosis)
     from .models import STATE_NAMES
 
@@ -573,6 +598,11 @@ def _simulate(args: argparse.Namespace) -> int:
     detection = (f"alarm at t = {diagnosis.detection_time:.4f} s, isolated actuator "
                  f"{payload['isolated_actuator']}, kind {payload['fault_kind']}"
                  if diagnosis.detected else "no alarm")
+    if outcome is not None:
+        rc = outcome.reconfiguration
+        detection += ("\nFTC engaged at t = {:.4f} s ({}, actuator {}), feasible {}".format(
+            rc.engage, rc.mode, ",".join(map(str, rc.actuators)), rc.feasible)
+            if rc is not None else f"\nFTC not engaged: {outcome.reason}")
     text = (f"status {result.status.value} at t = {result.t[-1]:.3f} s {result.message}\n"
             f"{detection}\n" + _table("", rows))
     _emit(args, payload, text)

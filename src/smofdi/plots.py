@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 __all__ = ["plot_states", "plot_inputs", "plot_residual", "plot_fault_estimate", "figure_run",
+           "figure_ftc",
            "style", "STATE_LABELS", "INPUT_LABELS"]
 
 STATE_LABELS = (
@@ -153,6 +154,67 @@ def figure_run(result, diagnosis, path, title=None):
     plot_inputs(result, ax=inputs)
     if title:
         fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def figure_ftc(outcome, path, title=None):
+    """A reconfigured run next to the same run without fault-tolerant control
+    (:class:`smofdi.ftc.FTCOutcome`): the attitude (alpha, beta, gamma_v deviations from
+    trim) and the applied deflections of both, the fault window shaded, the alarm and the
+    engagement marked. Written to ``path`` (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    style()
+    fig, axes = plt.subplots(4, 2, figsize=(11, 9.5), sharex=True)
+    runs = ((outcome.nominal, "without FTC", "tab:red", "--"),
+            (outcome.result, "with FTC", "tab:blue", "-"))
+    names = list(outcome.result.state_names)
+    detected = outcome.nominal_diagnosis.detection_time
+    engaged = outcome.reconfiguration.engage if outcome.reconfiguration is not None else None
+    for k, state in enumerate(("alpha", "beta", "gamma_v")):
+        ax = axes[k // 2, k % 2]
+        j = names.index(state)
+        for result, label, color, line in runs:
+            ax.plot(result.t, np.degrees(result.x_deviation[:, j]), line, color=color,
+                    label=label)
+        label, unit = STATE_LABELS[j]
+        ax.set_ylabel(f"{label} [{unit}]")
+        limit = max(np.max(np.abs(np.degrees(outcome.result.x_deviation[:, j]))), 1e-3)
+        ax.set_ylim(-3.0 * limit, 3.0 * limit)
+    ax = axes[1, 1]
+    columns = [names.index(state) for state in ("alpha", "beta", "gamma_v")]
+    for result, label, color, line in runs:
+        ax.plot(result.t, np.degrees(np.linalg.norm(result.x_deviation[:, columns], axis=1)),
+                line, color=color, label=label)
+    ax.axhline(np.degrees(outcome.settings.survival_error), color="k", lw=0.8, ls=":",
+               label="survival bound")
+    ax.set_yscale("log")
+    ax.set_ylabel("attitude error [deg]")
+    for i in range(4):
+        ax = axes[2 + i // 2, i % 2]
+        for result, label, color, line in runs:
+            ax.plot(result.t, np.degrees(result.u[:, i] + result.u_trim[i]), line,
+                    color=color, label=label)
+        ax.set_ylabel(f"{INPUT_LABELS[i]} [deg]")
+    for ax in axes.ravel():
+        _shade_faults(ax, outcome.result)
+        if detected is not None:
+            ax.axvline(detected, color="k", lw=0.8, ls="--")
+        if engaged is not None:
+            ax.axvline(engaged, color="tab:green", lw=0.8)
+    axes[0, 0].legend(loc="best")
+    axes[1, 1].legend(loc="best")
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    rc = outcome.reconfiguration
+    fig.suptitle(title or ("fault-tolerant control: " + (
+        f"engaged at {rc.engage:.3f} s ({rc.mode}, actuator {', '.join(map(str, rc.actuators))})"
+        if rc is not None else f"not engaged ({outcome.reason})")))
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -43,11 +43,15 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
     """Run the campaign's first ``runs`` draws through every detector; one row per
     (run, detector). Writes ``comparison.csv``, ``comparison.json`` and ``report.html`` when
     ``out`` is given. The observers are designed at the model's flight condition: a
-    scheduled campaign (``[trajectory] scheduled = true``) is refused."""
+    scheduled campaign (``[trajectory] scheduled = true``) is refused, and so is one with
+    fault-tolerant control (``ftc = true``)."""
     if config.scheduled:
         raise ValueError("smofdi compare designs every observer at the model's flight "
                          "condition; for a scheduled campaign ([trajectory] scheduled = "
                          "true) run smofdi campaign, or set scheduled = false")
+    if config.ftc:
+        raise ValueError("smofdi compare compares the detectors; fault-tolerant control "
+                         "([campaign] ftc = true) runs in smofdi campaign, or set ftc = false")
     loop = closed_loop(HSVModel.build(config.vehicle, config.aero))
     detectors = build_detectors(loop.linear, config.sigma, baselines, sensors=config.sensors,
                                 position_limit=loop.position_limit)

@@ -2,10 +2,12 @@
 
 Validated on load, before any run starts; every error names the key::
 
-    [campaign]      name, seed, runs, duration, dt, maneuver, chunk_size
+    [campaign]      name, seed, runs, duration, dt, maneuver, chunk_size, ftc (true: each
+                    faulty run also flown with fault-tolerant control, smofdi.ftc)
     [model]         aero, vehicle (optional)
     [detector]      calibration_runs, false_alarm_rate, margin, sigma
-    [faults]        kinds, actuators, stuck_values, ploe_effectiveness, bias_values,
+    [faults]        kinds (stuck, ploe, bias, hardover), actuators, stuck_values,
+                    ploe_effectiveness, bias_values, hardover_directions (+1, -1),
                     onset = [a, b] (uniform) or a list, fault_duration, fault_free_fraction
     [dispersion]    initial_state_std (6), eta_amplitude = [a, b], mass_scale = [a, b]
     [sensors]       noise_std (4, or 1 for all), frame_rate, bias (4), quantization (4),
@@ -32,7 +34,7 @@ from ..simulation.sensors import Sensors
 
 __all__ = ["CampaignConfig", "load_campaign", "campaign_from_dict"]
 
-_KINDS = ("stuck", "ploe", "bias")
+_KINDS = ("stuck", "ploe", "bias", "hardover")
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,7 @@ class CampaignConfig:
     stuck_values: tuple[float, ...] = (0.006,)
     ploe_effectiveness: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8)
     bias_values: tuple[float, ...] = (0.004,)
+    hardover_directions: tuple[int, ...] = (1, -1)
     onset: tuple[float, ...] = (5.0,)
     onset_range: bool = False
     fault_duration: float = 5.0
@@ -69,6 +72,7 @@ class CampaignConfig:
     mach_offset: tuple[float, float] = (0.0, 0.0)
     altitude_offset: tuple[float, float] = (0.0, 0.0)
     scheduled: bool = False
+    ftc: bool = False  # fly each faulty run with fault-tolerant control too
     source: str = field(default="", compare=False)
 
     @functools.cached_property
@@ -122,7 +126,7 @@ def _integer(value, where, minimum=1):
 
 def _campaign_table(c: dict, source: str) -> dict:
     check_keys(c, f"{source} [campaign]", {"name", "seed", "runs"},
-               {"duration", "dt", "maneuver", "chunk_size"})
+               {"duration", "dt", "maneuver", "chunk_size", "ftc"})
     kw: dict = {"name": str(c["name"]), "seed": _integer(c["seed"], "[campaign] seed", 0),
                 "runs": _integer(c["runs"], "[campaign] runs")}
     for key in ("duration", "dt"):
@@ -137,6 +141,11 @@ def _campaign_table(c: dict, source: str) -> dict:
         kw["maneuver"] = c["maneuver"]
     if "chunk_size" in c:
         kw["chunk_size"] = _integer(c["chunk_size"], "[campaign] chunk_size")
+    if "ftc" in c:
+        if not isinstance(c["ftc"], bool):
+            raise ConfigError("[campaign] ftc: expected true (each faulty run flown with "
+                              "fault-tolerant control too) or false")
+        kw["ftc"] = c["ftc"]
     return kw
 
 
@@ -169,8 +178,9 @@ def _detector_table(det: dict, source: str) -> dict:
 
 def _faults_table(f: dict, source: str, duration: float) -> dict:
     check_keys(f, f"{source} [faults]", {"kinds", "actuators"},
-               {"stuck_values", "ploe_effectiveness", "bias_values", "onset", "onset_range",
-                "fault_duration", "fault_free_fraction", "second_fault_gap"})
+               {"stuck_values", "ploe_effectiveness", "bias_values", "hardover_directions",
+                "onset", "onset_range", "fault_duration", "fault_free_fraction",
+                "second_fault_gap"})
     kinds = f["kinds"]
     if not isinstance(kinds, list) or not kinds or any(k not in _KINDS for k in kinds):
         raise ConfigError(f"[faults] kinds: expected a list drawn from {list(_KINDS)}, got "
@@ -185,6 +195,13 @@ def _faults_table(f: dict, source: str, duration: float) -> dict:
     for key in ("stuck_values", "bias_values"):
         if key in f:
             kw[key] = _numbers(f[key], f"[faults] {key}")
+    if "hardover_directions" in f:
+        values = f["hardover_directions"]
+        if not isinstance(values, list) or not values or any(
+                isinstance(v, bool) or v not in (1, -1) for v in values):
+            raise ConfigError(f"[faults] hardover_directions: expected a list of +1 and -1 (the "
+                              f"position limit a hard-over drives to), got {values!r}")
+        kw["hardover_directions"] = tuple(int(v) for v in values)
     if "ploe_effectiveness" in f:
         values = _numbers(f["ploe_effectiveness"], "[faults] ploe_effectiveness")
         if any(not 0 <= v <= 1 for v in values):
@@ -306,6 +323,9 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
         kw.update(_sensors_table(data["sensors"], source, kw.get("duration", 20.0)))
     if "trajectory" in data:
         kw.update(_trajectory_table(data["trajectory"], source))
+        if kw.get("ftc") and kw.get("scheduled"):
+            raise ConfigError("[campaign] ftc = true runs on a loop designed at one flight "
+                              "condition: set [trajectory] scheduled = false or leave out ftc")
         options = kw.get("sensor_options")
         if kw.get("scheduled") and (not options or not Sensors(**dict(options)).discrete):
             raise ConfigError("[trajectory] scheduled = true runs the flight computer by "

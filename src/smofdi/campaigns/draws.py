@@ -12,7 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..faults import FAULT_KINDS, PLOE
+from ..faults import FAULT_KINDS, PLOE, HardOver
 from ..simulation import Scenario, Simulator, Uncertainty
 from .config import CampaignConfig
 
@@ -33,7 +33,7 @@ def draw_run(config: CampaignConfig, run: int, fault_free: bool = False) -> dict
     def fault(actuators):
         kind = config.kinds[rng.integers(len(config.kinds))]
         values = {"stuck": config.stuck_values, "ploe": config.ploe_effectiveness,
-                  "bias": config.bias_values}[kind]
+                  "bias": config.bias_values, "hardover": config.hardover_directions}[kind]
         return kind, int(actuators[rng.integers(len(actuators))]), \
             float(values[rng.integers(len(values))])
 
@@ -79,6 +79,8 @@ def scenario_for(config: CampaignConfig, spec: dict) -> Scenario:
         actuator, size = int(spec["actuator" + suffix]), spec["size" + suffix]
         if kind == "ploe":
             faults.append(PLOE(actuator, start, end, effectiveness=size))
+        elif kind == "hardover":
+            faults.append(HardOver(actuator, start, end, direction=int(size)))
         else:
             faults.append(FAULT_KINDS[kind](actuator, start, end, value=size))
     faults = tuple(faults)

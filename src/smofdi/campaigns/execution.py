@@ -10,11 +10,12 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from ..detection.decision import Threshold
+from ..ftc import FaultTolerantLoop, attitude_error, survived
 from .config import CampaignConfig
 from .context import context
 from .draws import draw_run, scenario_for, simulator_for
 
-__all__ = ["run_one", "execute_chunk", "residual_peaks"]
+__all__ = ["run_one", "execute_chunk", "residual_peaks", "ftc_columns"]
 
 
 def residual_peaks(config: CampaignConfig, spec: dict, result, diagnosis, arming_time: float
@@ -31,6 +32,29 @@ def residual_peaks(config: CampaignConfig, spec: dict, result, diagnosis, arming
             float(np.max(normalised[after])) if np.any(after) else 0.0)
 
 
+def ftc_columns(tolerant: FaultTolerantLoop, outcome, faults) -> dict:
+    """The fault-tolerant run's columns of a row (``_ftc``: with it; the row's other columns
+    are the run without it, whose diagnosis is the same up to the engagement)."""
+    rc = outcome.reconfiguration
+    checked = rc if rc is not None else outcome.refused
+    detected = outcome.nominal_diagnosis.detection_time
+    truth = [tolerant.fault_feasibility(f, outcome.nominal.u_trim) for f in faults]
+    return {
+        "ftc_engaged": rc is not None,
+        "ftc_engaged_at": rc.engage if rc is not None else None,
+        "ftc_after_detection": rc.engage - detected if rc is not None else None,
+        "ftc_mode": checked.mode if checked is not None else None,
+        "ftc_actuators": ",".join(map(str, checked.actuators)) if checked is not None else "",
+        "ftc_feasible": checked.feasible if checked is not None else None,
+        "ftc_deficit": checked.check.deficit_norm if checked is not None else None,
+        "ftc_reason": outcome.reason,
+        "feasible_true": all(truth) if truth and None not in truth else None,
+        "status_ftc": outcome.result.status.value, "t_end_ftc": outcome.result.t_end,
+        "survived_ftc": survived(outcome.result),
+        "attitude_error_max_ftc": float(np.max(attitude_error(outcome.result)[1])),
+    }
+
+
 def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
     """The row of one drawn run: the draws, the run's status and the diagnosis."""
     shared = context(config, threshold)
@@ -38,8 +62,18 @@ def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
     row = dict(spec)
     try:
         scenario = scenario_for(config, spec)
-        result = simulator_for(spec, shared.simulator).run(scenario)
-        diagnosis = scheme.diagnose(result)
+        simulator = simulator_for(spec, shared.simulator)
+        if config.ftc:
+            tolerant = FaultTolerantLoop.of(scheme, simulator, shared.loop.linear,
+                                          lqr=shared.loop.lqr)
+            outcome = tolerant.run(scenario)
+            result, diagnosis = outcome.nominal, outcome.nominal_diagnosis
+            row.update(ftc_columns(tolerant, outcome, scenario.faults))
+        else:
+            result = simulator.run(scenario)
+            diagnosis = scheme.diagnose(result)
+        row.update(survived=survived(result),
+                   attitude_error_max=float(np.max(attitude_error(result)[1])))
         metrics = diagnosis.metrics(scenario.faults)
         peak_before, peak_after = residual_peaks(config, spec, result, diagnosis,
                                                  scheme.settings.arming_time)

@@ -24,12 +24,15 @@ _FLOATS = ("size", "onset", "size2", "onset2", "eta_amplitude", "mass_scale", "m
            "detection_time", "delay",
            "isolation_confidence", "lambda_hat", "offset_hat", "estimate_error",
            "estimate_relative_error", "sliding_lost_fraction", "peak_before",
-           "peak_after") + tuple(f"x0_{j}" for j in range(6))
+           "peak_after", "attitude_error_max", "ftc_engaged_at", "ftc_after_detection",
+           "ftc_deficit", "t_end_ftc", "attitude_error_max_ftc") + tuple(f"x0_{j}"
+                                                                       for j in range(6))
 _BOOLS = ("detected", "false_alarm", "missed", "correct_isolation", "ambiguous_isolation",
-          "kind_correct")
+          "kind_correct", "survived", "ftc_engaged", "ftc_feasible", "feasible_true",
+          "survived_ftc")
 _INTS = ("run", "actuator", "actuator2", "noise_seed", "isolated_actuator")
 _STRINGS = ("kind", "kind2", "status", "message", "candidates", "estimate_kind",
-            "isolated_actuators")
+            "isolated_actuators", "ftc_mode", "ftc_actuators", "ftc_reason", "status_ftc")
 
 
 def chunk_ids(config: CampaignConfig, runs: int) -> list[tuple[int, range]]:
@@ -48,7 +51,12 @@ COLUMNS = ("run", "kind", "actuator", "size", "onset", "kind2", "actuator2", "si
            "isolated_actuator", "isolation_confidence", "candidates", "isolated_actuators",
            "correct_isolation", "ambiguous_isolation", "estimate_kind", "kind_correct",
            "lambda_hat", "offset_hat", "estimate_error", "estimate_relative_error",
-           "sliding_lost_fraction", "peak_before", "peak_after")
+           "sliding_lost_fraction", "peak_before", "peak_after",
+           # survival (smofdi.ftc.survived) and, with ftc = true, the run flown with FTC
+           "survived", "attitude_error_max", "ftc_engaged", "ftc_engaged_at",
+           "ftc_after_detection", "ftc_mode", "ftc_actuators", "ftc_feasible", "ftc_deficit",
+           "ftc_reason", "feasible_true", "status_ftc", "t_end_ftc", "survived_ftc",
+           "attitude_error_max_ftc")
 
 
 @functools.lru_cache(maxsize=1)

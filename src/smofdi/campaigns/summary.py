@@ -39,6 +39,48 @@ def roc_curve(frame: pd.DataFrame, scales=None) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _flag(series) -> pd.Series:
+    return series.fillna(False).astype(bool)
+
+
+def survival_summary(frame: pd.DataFrame) -> dict | None:
+    """Survival (a run that completes with its attitude error under 0.01 rad over its last
+    5 s, :func:`smofdi.ftc.survived`) of the faulty runs, without fault-tolerant control and,
+    in a campaign with ``ftc = true``, with it: over all of them and over those whose true
+    fault the attainable-moment check calls feasible; with the engagement's delay after
+    the alarm and the runs that survive without FTC but not with it."""
+    if "survived" not in frame:
+        return None
+    flown = frame[(frame.status != "failed") & (frame.kind != "none")]
+    out: dict = {"faulty_runs": int(len(flown)), "survival_rate": _rate(_flag(flown.survived))}
+    if "survived_ftc" not in frame or not len(flown):
+        return out
+    feasible = flown[_flag(flown.feasible_true)]
+    engaged = flown[_flag(flown.ftc_engaged)]
+    after = engaged.ftc_after_detection.dropna()
+    groups = []
+    for (kind, actuator), group in flown.groupby(["kind", "actuator"]):
+        ok = group[_flag(group.feasible_true)]
+        groups.append({"kind": kind, "actuator": int(actuator), "runs": int(len(group)),
+                       "feasible_runs": int(len(ok)),
+                       "survival_rate": _rate(_flag(group.survived)),
+                       "survival_rate_ftc": _rate(_flag(group.survived_ftc)),
+                       "survival_rate_feasible_ftc": _rate(_flag(ok.survived_ftc))})
+    out.update({
+        "survival_rate_ftc": _rate(_flag(flown.survived_ftc)),
+        "feasible_runs": int(len(feasible)),
+        "survival_rate_feasible": _rate(_flag(feasible.survived)),
+        "survival_rate_feasible_ftc": _rate(_flag(feasible.survived_ftc)),
+        "engaged_rate": _rate(_flag(flown.ftc_engaged)),
+        "refused_infeasible": int((flown.ftc_reason == "infeasible").sum()),
+        "engaged_after_detection": {"median": float(after.median()) if len(after) else None,
+                                    "max": float(after.max()) if len(after) else None},
+        "worse_with_ftc": int((_flag(flown.survived) & ~_flag(flown.survived_ftc)).sum()),
+        "by_kind_actuator": groups,
+    })
+    return out
+
+
 def summarise_campaign(frame: pd.DataFrame) -> dict:
     """Statistics of a campaign's rows (one per run)."""
     ok = frame[frame.status == "completed"]
@@ -97,6 +139,7 @@ def summarise_campaign(frame: pd.DataFrame) -> dict:
         "isolation_confusion": confusion,
         "kind_confusion": kinds,
         "two_faults": two_faults,
+        "survival": survival_summary(frame),
         "roc": roc_curve(frame).to_dict("records"),
     }
 
@@ -188,6 +231,17 @@ def _figures(frame: pd.DataFrame, summary: dict) -> dict[str, bytes]:
     return out
 
 
+def _survival_html(survival: dict | None) -> str:
+    """The report's survival section (faulty runs; with FTC where the campaign has it)."""
+    if not survival:
+        return ""
+    head = {k: v for k, v in survival.items() if k != "by_kind_actuator"}
+    table = (pd.DataFrame(survival["by_kind_actuator"]).to_html(index=False, float_format="%.3g")
+             if survival.get("by_kind_actuator") else "")
+    return ("<h2>Survival (completed, attitude error under 0.01 rad over the last 5 s)</h2>"
+            f"<pre>{json.dumps(head, indent=2, default=float)}</pre>{table}")
+
+
 def write_summary(frame: pd.DataFrame, folder: str | Path, config=None) -> dict:
     """Write ``summary.json``, the PNG figures and ``report.html`` into ``folder``; with the
     campaign's ``config`` both say under which conditions (manoeuvre, sensors) it ran."""
@@ -204,7 +258,9 @@ def write_summary(frame: pd.DataFrame, folder: str | Path, config=None) -> dict:
                                  "mach_offset": list(config.mach_offset),
                                  "altitude_offset": list(config.altitude_offset)}),
             "scheme": "scheduled over the envelope grid (TS-fuzzy SMO bank)"
-            if config.scheduled else "designed at the model's flight condition"}
+            if config.scheduled else "designed at the model's flight condition",
+            "fault_tolerant_control": "every faulty run flown with and without it"
+            if config.ftc else "none"}
     (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     figures = _figures(frame, summary)
     for name, data in figures.items():
@@ -223,6 +279,7 @@ def write_summary(frame: pd.DataFrame, folder: str | Path, config=None) -> dict:
             + (f"<pre>{json.dumps(summary['conditions'], indent=2)}</pre>"
                if "conditions" in summary else "")
             + f"<pre>{json.dumps(head, indent=2, default=float)}</pre>"
-            f"<h2>By fault kind, actuator and size</h2>{table}{images}</body></html>")
+            + _survival_html(summary["survival"])
+            + f"<h2>By fault kind, actuator and size</h2>{table}{images}</body></html>")
     (folder / "report.html").write_text(html)
     return summary

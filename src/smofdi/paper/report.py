@@ -14,6 +14,7 @@ import numpy as np
 from ..models.linear_system import load_linear_system
 from .audit import audit_published, entry
 from .figures import write_figures
+from .ftc import ftc_figures, ftc_section, run_ftc_study
 from .section4 import CASES, ESTIMATION_INITIAL_STATE, PAPER_INITIAL_STATE, ModelStudy, run_study
 from .trajectory import run_trajectory_study, trajectory_figure, trajectory_section
 
@@ -371,7 +372,7 @@ def _figure_sections(figures: dict) -> str:
 """
 
 
-def _markdown(studies, audit, claims, figures, duration, trajectory=None) -> str:
+def _markdown(studies, audit, claims, figures, duration, trajectory=None, ftc=None) -> str:
     """The report: one function per section, in the order of the paper's Section 4."""
     own, paper = studies["own"], studies["paper-linear"]
     noisy = studies.get("own-sensors")
@@ -385,6 +386,7 @@ Sliding mode observer fault detection for a hypersonic vehicle, run by `smofdi p
                 _results_section(own),
                 _noise_section(own, noisy) if noisy is not None else "",
                 trajectory_section(trajectory, figures["trajectory"]) if trajectory else "",
+                ftc_section(ftc, figures["ftc"]) if ftc else "",
                 _paper_linear_section(paper),
                 _verdict_sections(audit + claims), _figure_sections(figures)]
     return "\n".join(sections)
@@ -419,8 +421,10 @@ def reproduce(out: str | Path = "smofdi-paper", *, duration: float = 20.0,
     trajectory = run_trajectory_study(studies["own"].loop, calibration_runs=calibration_runs,
                                       seed=seed)
     trajectory_figure(trajectory, folder / "trajectory_schemes.png")
+    ftc = run_ftc_study(studies)
     figures = {"own": write_figures(studies["own"], folder),
                "trajectory": "trajectory_schemes.png",
+               "ftc": ftc_figures(ftc, folder),
                "own-sensors": write_figures(studies["own-sensors"], folder / "own-sensors",
                                             cases=NOISY_FIGURES),
                "paper-linear": write_figures(studies["paper-linear"], folder / "paper-linear")}
@@ -429,8 +433,9 @@ def reproduce(out: str | Path = "smofdi-paper", *, duration: float = 20.0,
     (folder / "audit.json").write_text(json.dumps(audit + claims, indent=2))
     results = {name: study.table() for name, study in studies.items()}
     results["trajectory"] = trajectory.table()
+    results["ftc"] = ftc.table()
     (folder / "results.json").write_text(json.dumps(results, indent=2, default=float))
-    text = _markdown(studies, audit, claims, figures, duration, trajectory)
+    text = _markdown(studies, audit, claims, figures, duration, trajectory, ftc)
     (folder / "report.md").write_text(text)
     (folder / "report.html").write_text(_html(text, folder))
     return {"folder": str(folder), "figures": figures, "audit": str(folder / "audit.json"),

@@ -30,6 +30,7 @@ from numba import types
 from numba.extending import overload
 
 from ..faults import KIND_BIAS, KIND_DRIFT, KIND_HARDOVER, KIND_OSCILLATORY, KIND_PLOE, KIND_STUCK
+from .allocation import box_qp
 from .plants import plant_derivative
 from .records import sparse_rows
 from .scenario import DOUBLET
@@ -211,6 +212,67 @@ def _clip(value, limit):  # pragma: no cover
     return value
 
 
+def reconfigured(ftc, t, xt, xref, exo, u0, last, has_last, out
+                 ):  # pragma: no cover - compiled only
+    """The command at ``t`` after a reconfiguration ``ftc`` (compiled code only)."""
+    raise NotImplementedError("reconfigured runs inside compiled code")
+
+
+@overload(reconfigured)
+def _reconfigured(ftc, t, xt, xref, exo, u0, last, has_last, out
+                  ):  # pragma: no cover - compiled only
+    """For a :class:`~smofdi.simulation.records.ReconfigurationRecord`, from ``ftc.engage`` on:
+    the moments ``v = Bv diag(demand) u_K`` of the reconfiguration's gain, ``u_K = -K (x~ -
+    x_ref) + u_ext``, allocated over the surfaces by
+    :func:`~smofdi.simulation.allocation.box_qp` (within the position limits and, with
+    ``has_last``, within ``rate_step`` of the ``last`` command), blended from the nominal
+    command ``u0`` over the transition; ``out`` may be ``u0``. ``None``: ``out = u0``
+    (compiled away)."""
+    if ftc is None or isinstance(ftc, types.NoneType):
+        def nominal(ftc, t, xt, xref, exo, u0, last, has_last, out):
+            for i in range(u0.shape[0]):
+                out[i] = u0[i]
+        return nominal
+
+    def allocated(ftc, t, xt, xref, exo, u0, last, has_last, out):
+        m = u0.shape[0]
+        if t < ftc.engage:
+            for i in range(m):
+                out[i] = u0[i]
+            return
+        Bv, lam, trim, v, g, eps = ftc.Bv, ftc.lam, ftc.trim, ftc.v, ftc.g, ftc.regularisation
+        lower, upper, lo, hi, uK, K = ftc.lower, ftc.upper, ftc.lower_k, ftc.upper_k, \
+            ftc.ucmd, ftc.K
+        for i in range(m):  # u_K = -K (x~ - x_ref) + u_ext
+            acc = exo[i] if exo.shape[0] > 0 else 0.0
+            for j in range(xt.shape[0]):
+                acc -= K[i, j] * (xt[j] - xref[j])
+            uK[i] = acc
+        for r in range(Bv.shape[0]):  # -(Bv Lambda u_trim + v), v = Bv diag(demand) u_K
+            acc = 0.0
+            for i in range(m):
+                acc -= Bv[r, i] * (lam[i] * trim[i] + ftc.demand[i] * uK[i])
+            v[r] = acc
+        for i in range(m):  # g = -Lambda Bv' (Bv Lambda u_trim + v) - eps (u_trim + u_K)
+            acc = 0.0
+            for r in range(Bv.shape[0]):
+                acc += Bv[r, i] * v[r]
+            g[i] = lam[i] * acc - eps * (uK[i] + trim[i])
+            lo[i], hi[i] = lower[i], upper[i]
+            if has_last and lower[i] != upper[i] and ftc.rate_step < np.inf:
+                a = max(lower[i], last[i] - ftc.rate_step)
+                b = min(upper[i], last[i] + ftc.rate_step)
+                if a > b:  # the last command outside the box: towards it at the rate
+                    a = b = min(max(min(max(last[i], lower[i]), upper[i]),
+                                    last[i] - ftc.rate_step), last[i] + ftc.rate_step)
+                lo[i], hi[i] = a, b
+        box_qp(ftc.H, g, lo, hi, ftc.u, ftc.work, ftc.best, ftc.state, ftc.index)
+        beta = 1.0 if ftc.transition <= 0.0 else min((t - ftc.engage) / ftc.transition, 1.0)
+        for i in range(m):  # bumpless: from u0 to the allocation over the transition
+            out[i] = (1.0 - beta) * u0[i] + beta * ftc.u[i]
+    return allocated
+
+
 @numba.njit(cache=True, nogil=True, inline="always")
 def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank, frames, ws,
                     ds, signals, mode):  # pragma: no cover
@@ -233,14 +295,17 @@ def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank
     has_actuator = tau > 0.0
     for j in range(n):
         xt[j] = s[j] - x_op[j]
-    # the reference switches only between steps: evaluate it just inside the current step
+    # the reference and a reconfiguration switch only between steps: evaluate them just
+    # inside the current step
     if frames is None:
-        reference_state(tm + (t - tm) * (1.0 - 1e-9), scenario.reference, xref)
+        inside = tm + (t - tm) * (1.0 - 1e-9)
+        reference_state(inside, scenario.reference, xref)
         for i in range(m):  # u_c = -K (x~ - x_ref) + u_ext
             acc = exo[i] if has_exo else 0.0
             for j in range(n):
                 acc -= K[i, j] * (xt[j] - xref[j])
             uc[i] = acc
+        reconfigured(loop.ftc, inside, xt, xref, exo, uc, uc, False, uc)  # after a fault
     else:  # zero-order hold of the flight computer's command
         for i in range(m):
             uc[i] = frames.hold[i]
@@ -460,12 +525,16 @@ def frame_update(j, t, s, exo, loop, scenario, actuators, frames, ws, signals): 
     reference_state(t, scenario.reference, xref)
     has_exo = exo.shape[0] > 0
     limit = actuators.saturation
+    uc = ws.uc
     for i in range(m):
         acc = exo[i] if has_exo else 0.0
         for k in range(n):
             acc -= K[i, k] * (xt[k] - xref[k])
-        frames.hold[i] = acc
-        frames.u_prev[i] = _clip(u_op[i] + acc, limit) - u_op[i]  # the observers' input
+        uc[i] = acc
+    reconfigured(loop.ftc, t, xt, xref, exo, uc, frames.hold, j > 0, uc)  # after a fault
+    for i in range(m):
+        frames.hold[i] = uc[i]
+        frames.u_prev[i] = _clip(u_op[i] + uc[i], limit) - u_op[i]  # the observers' input
     for r in range(p):
         frames.y_prev[r] = y[r]
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..design.allocation import Reconfiguration
 from ..faults import ActuatorLimits, Fault, Stuck
 from ..models.aero import TermTable
 from ..models.envelope import trim_table
@@ -47,6 +48,7 @@ from ..models.trim import TrimPoint
 from ..observers.discrete import discretise, layer_radius
 from ..observers.form import Observer, ObserverForm, step_limit
 from ..validation import as_matrix
+from .allocation import MAX_VARIABLES
 from .core import STATUS_DIVERGED, integrate, method_record
 from .plants import HSVPlant, TrajectoryHSVPlant, plant_scratch
 from .records import (
@@ -56,6 +58,7 @@ from .records import (
     GridRecord,
     LoopRecord,
     ObserverBank,
+    ReconfigurationRecord,
     ReferenceRecord,
     ScenarioRecord,
     UncertaintyRecord,
@@ -321,12 +324,16 @@ class ClosedLoopRunner(BatchRunner):
         return scenario.time_grid(self.max_step if step_rule else math.inf)
 
     # ------------------------------------------------------------------ running
-    def run(self, scenario: Scenario, exogenous: Exogenous | None = None) -> SimulationResult:
-        """Integrate one scenario in the compiled loop with ``scenario.method``."""
-        return self._run(scenario, exogenous)
+    def run(self, scenario: Scenario, exogenous: Exogenous | None = None,
+            reconfiguration: Reconfiguration | None = None) -> SimulationResult:
+        """Integrate one scenario in the compiled loop with ``scenario.method``; with a
+        ``reconfiguration`` (:func:`smofdi.design.allocation.reconfigure`) the command is
+        re-allocated from its engagement on (fault-tolerant control, :mod:`smofdi.ftc`)."""
+        return self._run(scenario, exogenous, reconfiguration=reconfiguration)
 
     def _run(self, scenario: Scenario, exogenous: Exogenous | None = None, z0=None,
-             step_rule: bool = True) -> SimulationResult:
+             step_rule: bool = True, reconfiguration: Reconfiguration | None = None
+             ) -> SimulationResult:
         self.check(scenario)
         pk = self.packed
         method = tableau(scenario.method)
@@ -354,6 +361,13 @@ class ClosedLoopRunner(BatchRunner):
             t_out = sample_times = np.ascontiguousarray(scenario.output_times(t_grid))
             s0 = self.initial_state(scenario, z0)
             noise, bank = self.noise(scenario, t_grid), pk.bank
+        if reconfiguration is not None:
+            if frames is not None and frames.schedule is not None:
+                raise ValueError("fault-tolerant control runs on a loop designed at one "
+                                 "flight condition; a scheduled flight computer has none yet")
+            loop = loop._replace(ftc=reconfiguration_record(
+                reconfiguration, pk.m, pk.actuators.rate * scenario.sensors.period
+                if sampled else math.inf))
         trim = (loop.x_op.copy(), loop.u_op.copy())  # at t = 0 (a schedule moves it)
         grid = GridRecord(t_grid, restarts, t_out, noise, s0)
         record = ScenarioRecord(
@@ -504,6 +518,23 @@ class ClosedLoopRunner(BatchRunner):
         return reference_run(self, scenario, method=method, rtol=rtol, atol=atol, times=times)
 
 
+def reconfiguration_record(rc: Reconfiguration, m: int, rate_step: float
+                           ) -> ReconfigurationRecord:
+    """The compiled loop's record of a reconfiguration (its own scratch)."""
+    if rc.lam.size != m:
+        raise ValueError(f"the reconfiguration has {rc.lam.size} surfaces, the loop {m}")
+    if m > MAX_VARIABLES:
+        raise ValueError(f"the loop's allocation solves at most {MAX_VARIABLES} surfaces, the "
+                         f"plant has {m}")
+    e, k = np.zeros, rc.Bv.shape[0]
+    return ReconfigurationRecord(
+        float(rc.engage), float(rc.transition), kernel_array(rc.lam), kernel_array(rc.trim),
+        kernel_array(rc.K), kernel_array(rc.demand), kernel_array(rc.Bv), kernel_array(rc.H),
+        kernel_array(rc.lower), kernel_array(rc.upper), float(rc.epsilon), float(rate_step),
+        e(k), e(m), e(m), e(m), e(m), e(m), e(m), e((m, m + 2)), np.zeros(m, np.int64),
+        np.zeros(m, np.int64))
+
+
 _ENTRY_POINTS: dict = {}
 #: the bank's arrays a schedule blends (each scheduled run has its own copies)
 _BLENDED = ("F", "Bu", "Ky", "Gn", "P2", "rho", "sigma")
@@ -521,9 +552,9 @@ def _integrate(args: tuple):
     first call of each such kind goes through the dispatcher, and later ones straight to the
     compiled entry point of the specialisation it chose.
     """
-    plant, bank, frames, method = args[0], args[4], args[5], args[7]
+    plant, loop, bank, frames, method = args[0], args[1], args[4], args[5], args[7]
     key = (type(plant), bank is None, frames is None,
-           frames is None or frames.schedule is None, type(method))
+           frames is None or frames.schedule is None, loop.ftc is None, type(method))
     entry = _ENTRY_POINTS.get(key)
     if entry is not None:
         return entry(*args)

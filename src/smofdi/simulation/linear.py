@@ -75,10 +75,11 @@ class LinearLoop(ClosedLoopRunner):
         return f"|x| > {self.bound:g}"
 
     def run(self, scenario: Scenario, u: Callable | None = None, g: Callable | None = None,
-            eta: Callable | None = None) -> SimulationResult:
+            eta: Callable | None = None, reconfiguration=None) -> SimulationResult:
         """Integrate one scenario; ``u(t)`` adds an open-loop input, ``g(t)`` an additive fault,
-        ``eta(t)`` an uncertainty (functions of time)."""
-        return self._run(scenario, Exogenous(u, g, eta))
+        ``eta(t)`` an uncertainty (functions of time); ``reconfiguration`` as in
+        :meth:`ClosedLoopRunner.run`."""
+        return self._run(scenario, Exogenous(u, g, eta), reconfiguration=reconfiguration)
 
     def dynamics(self, t, x, u):
         return self.A @ x + self.B @ u

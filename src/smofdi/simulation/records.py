@@ -20,6 +20,7 @@ from ..faults import fault_arrays
 __all__ = [
     "LoopRecord", "ActuatorRecord", "FaultRecord", "ReferenceRecord", "UncertaintyRecord",
     "ExogenousRecord", "ScenarioRecord", "GridRecord", "FrameRecord", "ScheduleRecord",
+    "ReconfigurationRecord",
     "ObserverBank", "SparseRows",
     "sparse_rows", "Workspace", "Signals",
     "Outputs", "Buffers", "kernel_array", "pack_observers", "fault_record", "signals",
@@ -39,7 +40,8 @@ class LoopRecord(NamedTuple):
     x_op (n,), u_op (m,): the operating point (trim; zeros for a plant in deviations)
     K (m, n): ``u_c = -K (x - x_op - x_ref)``   C (p, n): ``y = C (x - x_op) + noise``
     D (n, h): uncertainty distribution of eq. (4)   bound (n,): divergence bound on
-    ``|x - x_op|``
+    ``|x - x_op|``   ftc: a :class:`ReconfigurationRecord` (the command re-allocated after
+    an isolated fault) or ``None`` (the nominal loop; compiled away)
     """
 
     x_op: np.ndarray
@@ -48,6 +50,47 @@ class LoopRecord(NamedTuple):
     C: np.ndarray
     D: np.ndarray
     bound: np.ndarray
+    ftc: object = None
+
+
+class ReconfigurationRecord(NamedTuple):
+    """The fault-tolerant command from ``engage`` on (:mod:`smofdi.simulation.allocation`):
+    the demanded moments ``v`` allocated over the surfaces about the commands ``trim`` that
+    hold the trim's moments with the failed surface as it is, ``Bv Lambda (u - trim) = v``,
+    within ``[lower, upper]`` (deviations; equal bounds hold a surface), blended from the
+    nominal command over ``transition`` s (bumpless).
+
+    engage, transition [s]   lam, trim (m,): the allocation's lambda_hat and the
+    compensating commands   K (m, n): the gain whose command ``u_K = -K (x~ - x_ref) + u_ext`` makes the
+    demanded moments ``v = Bv diag(demand) u_K``   Bv (k, m): the moment rows of B
+    H (m, m): ``Lambda Bv' Bv Lambda + eps I``   regularisation: eps   rate_step: the
+    surfaces' rate limit times the frame period (a bound on the change of the held command
+    per frame; ``inf``: none)   scratch: v (k,), g, lower_k, upper_k, u, best, ucmd (m,),
+    work (m, m + 2), state, index (m,) int64
+    """
+
+    engage: float
+    transition: float
+    lam: np.ndarray
+    trim: np.ndarray
+    K: np.ndarray
+    demand: np.ndarray
+    Bv: np.ndarray
+    H: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    regularisation: float
+    rate_step: float
+    v: np.ndarray
+    g: np.ndarray
+    lower_k: np.ndarray
+    upper_k: np.ndarray
+    u: np.ndarray
+    best: np.ndarray
+    ucmd: np.ndarray
+    work: np.ndarray
+    state: np.ndarray
+    index: np.ndarray
 
 
 class ActuatorRecord(NamedTuple):
