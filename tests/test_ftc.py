@@ -328,6 +328,16 @@ def test_campaign_ftc_options_are_validated(tmp_path):
         path.write_text(bad)
         with pytest.raises(ConfigError, match=key):
             load_campaign(path)
+    path.write_text(FTC_CAMPAIGN + "\n[trajectory]\npoints = [[0, 14, 33528], [14, 15, 33528]]\n")
+    with pytest.raises(ConfigError, match="design point"):
+        load_campaign(path)
+
+
+def test_ftc_along_a_trajectory_is_refused(tolerant):
+    from smofdi.models.trajectory import parse_trajectory
+
+    with pytest.raises(ValueError, match="design point"):
+        tolerant.run(Scenario(duration=4.0, trajectory=parse_trajectory("0:14:33528,4:15:33528")))
 
 
 def test_a_misisolated_large_fault_is_reconfigured_on_the_right_surface(tolerant):

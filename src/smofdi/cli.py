@@ -525,6 +525,9 @@ def _simulate(args: argparse.Namespace) -> int:
     from .detection.calibration import calibrated_scheme
 
     scenario = _scenario_from_args(args)
+    if args.ftc and (args.scheduled or scenario.trajectory is not None):
+        raise ValueError("--ftc reconfigures a loop designed at one flight condition: leave "
+                         "out --trajectory and --scheduled (or --ftc)")
     model = model_from_args(args)
     if scenario.trajectory is not None:
         scenario.trajectory.check(model.aero, model.condition.atmosphere)
@@ -552,9 +555,6 @@ def _simulate(args: argparse.Namespace) -> int:
     if args.ftc:
         from .ftc import FaultTolerantLoop
 
-        if args.scheduled:
-            raise ValueError("--ftc runs on a loop designed at one flight condition: leave "
-                             "out --scheduled")
         outcome = FaultTolerantLoop.of(scheme, simulator, loop.linear, lqr=loop.lqr).run(scenario)
         result, diagnosis = outcome.result, outcome.diagnosis
     else:

@@ -494,6 +494,9 @@ class FaultTolerantLoop:
     # ------------------------------------------------------------------ running
     def run(self, scenario) -> FTCOutcome:
         """Run ``scenario`` with fault-tolerant control (module docstring)."""
+        if getattr(scenario, "trajectory", None) is not None:
+            raise ValueError("fault-tolerant control reconfigures the loop at its design "
+                             "point: run the scenario without a trajectory")
         nominal = self.simulator.run(scenario)
         nominal_diagnosis = self.scheme.diagnose(nominal)
         if not nominal_diagnosis.detected:

@@ -323,9 +323,9 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
         kw.update(_sensors_table(data["sensors"], source, kw.get("duration", 20.0)))
     if "trajectory" in data:
         kw.update(_trajectory_table(data["trajectory"], source))
-        if kw.get("ftc") and kw.get("scheduled"):
-            raise ConfigError("[campaign] ftc = true runs on a loop designed at one flight "
-                              "condition: set [trajectory] scheduled = false or leave out ftc")
+        if kw.get("ftc"):
+            raise ConfigError("[campaign] ftc = true reconfigures the loop at its design "
+                              "point: leave out the [trajectory] table or ftc")
         options = kw.get("sensor_options")
         if kw.get("scheduled") and (not options or not Sensors(**dict(options)).discrete):
             raise ConfigError("[trajectory] scheduled = true runs the flight computer by "

@@ -1,15 +1,21 @@
 """Control allocation and the reconfiguration after an isolated actuator fault.
 
-The LQR of eq. (26) commands every surface; after a fault the flight computer asks instead
-for the moments that command would have produced, ``v = B_v u_0`` (``B_v`` the rows of ``B``
-of the angular rates, :func:`moment_rows`), and allocates them over the surfaces as they now
-work: a surface ``i`` acts as ``lambda_i u_i + f_i`` (eq. (5): ``lambda = 0`` and ``f`` its
-stuck position for a stuck surface, ``lambda`` its remaining effectiveness for a PLOE, ``f``
-the offset for a bias). :func:`allocate` solves that allocation as a box-constrained
-least-squares QP with qpsolvers (daqp); :func:`reconfigure` turns a diagnosis into the
-:class:`Reconfiguration` the compiled loop runs (:mod:`smofdi.simulation.allocation`), with
-the attainable-moment check (can the healthy surfaces, within their travel, cancel the failed
-one's moment?) and the poles of the reconfigured linear loop.
+After a fault a surface ``i`` acts as ``lambda_i u_i + f_i`` (eq. (5): ``lambda = 0`` and
+``f`` its position for a stuck surface, ``lambda`` its remaining effectiveness for a PLOE,
+``f`` the offset for a bias). The flight computer then
+
+1. checks that the surfaces left can hold the trim's moments against the failed one within
+   part of their travel (the attainable-moment check: :func:`attainable` on the linear
+   moments ``B_v``, the rows of ``B`` of the angular rates, :func:`moment_rows`;
+   :func:`trim_surfaces` on the plant's own), which gives the trim commands ``u_t``;
+2. designs the LQR of eq. (26) again for the surfaces left (:func:`redesigned_gain`), with
+   the moments' derivative at ``u_t`` (:func:`effectiveness`);
+3. allocates that gain's demanded moments over the surfaces about ``u_t``, within their
+   travel: a box-constrained least-squares QP, solved by qpsolvers (daqp) in
+   :func:`allocate` and inside the compiled loop by :mod:`smofdi.simulation.allocation`.
+
+:func:`reconfigure` does all three and returns the :class:`Reconfiguration` the loop runs,
+with the check's deficit and the poles of the reconfigured linear loop.
 """
 
 from __future__ import annotations
