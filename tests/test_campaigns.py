@@ -246,3 +246,129 @@ frame_rate = 100.0
     summary = write_summary(frame, tmp_path / "out", config)
     assert summary["conditions"]["sensors"]["noise_std"] == (2e-4, 2e-4, 2e-4, 1e-3)
     assert "frame_rate" in (tmp_path / "out" / "report.html").read_text()
+
+
+def _resumed(tmp_path, reference, damage, runs=None):
+    """The reference campaign's folder, damaged, then resumed."""
+    path, _ = reference
+    out = tmp_path / "damaged"
+    shutil.copytree(expected_folder(path), out)
+    damage(out)
+    return run_campaign(load_campaign(path), out, workers=2, resume=True, runs=runs,
+                        progress=False)
+
+
+def _foreign(out):
+    """Chunks of another campaign (another seed) over this one's, its manifest lost."""
+    other = out.parent / "other.toml"
+    other.write_text(SMALL.format(runs=12).replace("seed = 11", "seed = 12"))
+    run_campaign(load_campaign(other), out.parent / "other", workers=2, progress=False)
+    shutil.rmtree(out / "chunks")
+    shutil.copytree(out.parent / "other" / "chunks", out / "chunks")
+    shutil.rmtree(out / "checksums")
+    shutil.copytree(out.parent / "other" / "checksums", out / "checksums")
+    (out / "campaign.json").unlink()
+
+
+@pytest.mark.parametrize("name, damage, recomputed", [
+    ("manifest missing", lambda out: (out / "campaign.json").unlink(), set()),
+    ("manifest truncated", lambda out: (out / "campaign.json").write_text(
+        (out / "campaign.json").read_text()[:40]), set()),
+    ("chunk truncated", lambda out: (out / "chunks" / "chunk-00002.parquet").write_bytes(
+        (out / "chunks" / "chunk-00002.parquet").read_bytes()[:300]), {2}),
+    ("chunk empty", lambda out: (out / "chunks" / "chunk-00004.parquet").write_bytes(b""), {4}),
+    ("chunk corrupted", lambda out: (out / "chunks" / "chunk-00001.parquet").write_bytes(
+        bytes(b ^ 0x55 if i == 200 else b for i, b in enumerate(
+            (out / "chunks" / "chunk-00001.parquet").read_bytes()))), {1}),
+    ("chunk copied over another", lambda out: [
+        shutil.copy(out / d / f"chunk-00000.{e}", out / d / f"chunk-00003.{e}")
+        for d, e in (("chunks", "parquet"), ("checksums", "sha256"))], {3}),
+    ("checksum missing", lambda out: (out / "checksums" / "chunk-00005.sha256").unlink(), {5}),
+    ("another campaign's chunks", _foreign, {0, 1, 2, 3, 4, 5}),
+])
+def test_resume_verifies_every_chunk(tmp_path, reference, name, damage, recomputed):
+    """Whatever happened to the store, a resume ends with each run exactly once and the rows
+    of an uninterrupted campaign, and says which chunks it recomputed."""
+    _, expected = reference
+    frame = _resumed(tmp_path, reference, damage)
+    assert list(frame.run) == list(range(12)), name
+    same_rows(frame, expected)
+    assert set(frame.attrs["recomputed"]) == recomputed, (name, frame.attrs["recomputed"])
+
+
+def test_resume_with_another_number_of_runs(tmp_path, reference):
+    path, expected = reference
+    config = load_campaign(path)
+    out = tmp_path / "grow"
+    # 7 runs leave chunk 3 with run 6 alone; 12 on resume must not count it as done
+    first = run_campaign(config, out, workers=2, runs=7, progress=False)
+    assert list(first.run) == list(range(7))
+    grown = run_campaign(config, out, workers=2, runs=12, resume=True, progress=False)
+    assert list(grown.run) == list(range(12))
+    same_rows(grown, expected)
+    assert set(grown.attrs["recomputed"]) == {3}
+    shrunk = run_campaign(config, out, workers=2, runs=5, resume=True, progress=False)
+    assert list(shrunk.run) == list(range(5))
+    same_rows(shrunk, expected.iloc[:5])
+
+
+def test_a_damaged_manifest_without_resume_is_named(tmp_path, reference):
+    path, _ = reference
+    out = tmp_path / "bad"
+    shutil.copytree(expected_folder(path), out)
+    (out / "campaign.json").write_text("{")
+    with pytest.raises(ConfigError, match="already holds a campaign"):
+        run_campaign(load_campaign(path), out, progress=False)
+    from smofdi.campaigns import CampaignStore
+
+    with pytest.raises(ConfigError, match="campaign.json is damaged"):
+        CampaignStore(out).manifest()
+
+
+def test_an_unreachable_scheduler_fails_fast_and_blocks_nothing(tmp_path, campaign_file):
+    out = tmp_path / "nowhere"
+    started = time.time()
+    with pytest.raises(ConfigError, match="127.0.0.1:9"):
+        run_campaign(load_campaign(campaign_file), out, scheduler="tcp://127.0.0.1:9",
+                     progress=False)
+    assert time.time() - started < 30
+    assert not (out / "campaign.json").exists()
+    frame = run_campaign(load_campaign(campaign_file), out, workers=2, runs=4, progress=False)
+    assert list(frame.run) == list(range(4))
+
+
+def test_runs_are_drawn_chunk_by_chunk_a_bounded_number_ahead(tmp_path, campaign_file,
+                                                              monkeypatch):
+    """A campaign of a million runs draws and submits only the chunks in flight: stopped
+    after its first chunk it has drawn a few chunks' runs, not the campaign's."""
+    from smofdi.campaigns import runner, store
+
+    config = load_campaign(campaign_file)
+    drawn = []
+    original = runner.draw_run
+    monkeypatch.setattr(runner, "draw_run", lambda c, run: drawn.append(run) or original(c, run))
+
+    def stop_after_first(self, chunk, rows, identity):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(store.CampaignStore, "write", stop_after_first)
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(config, tmp_path / "huge", workers=2, runs=1_000_000, progress=False)
+    in_flight = runner.IN_FLIGHT_PER_WORKER * 2 * config.chunk_size
+    assert 0 < len(drawn) <= in_flight
+
+
+def test_summary_json_is_standard_json_without_faulty_runs(tmp_path, reference):
+    import json
+
+    from smofdi.campaigns import write_summary
+
+    _, frame = reference
+    clean = frame[frame.kind == "none"]
+    write_summary(clean, tmp_path)
+
+    def refuse(name):
+        raise ValueError(f"{name} is not JSON")
+
+    summary = json.loads((tmp_path / "summary.json").read_text(), parse_constant=refuse)
+    assert summary["detection_probability"] is None and summary["fault_free_runs"] == len(clean)

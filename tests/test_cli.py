@@ -87,3 +87,31 @@ def test_simulate_with_noisy_sensors_at_a_frame_rate():
     ideal = json.loads(run("simulate", "--duration", "3", "--calibration-runs", "3",
                            "--json").stdout)
     assert ideal["frame_rate"] is None and ideal["observer"] == "continuous"
+
+
+def test_design_of_a_fully_measured_system(tmp_path):
+    """p = n: L0 has no rows; the table and the JSON say so instead of failing."""
+    system = tmp_path / "full.toml"
+    system.write_text("""name = "full"
+A = [[-1.0, 0.5, 0.0], [0.0, -2.0, 1.0], [0.0, 0.0, -3.0]]
+B = [[1.0], [0.0], [1.0]]
+C = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+D = [[0.0], [0.1], [0.0]]
+""")
+    done = run("design", "--system", str(system))
+    assert done.returncode == 0, done.stderr
+    assert "L0 = [] (0 x 3)" in done.stdout
+    done = run("design", "--system", str(system), "--json")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["system"] == "full"
+
+
+@pytest.mark.parametrize("args, reason", [
+    (("--duration", "1e9"), "2e+11 steps"),
+    (("--dt", "1e-7"), "2e+08 steps"),
+    (("--dt", "1e-300"), "steps, more than"),
+])
+def test_step_counts_beyond_the_budget_are_refused(args, reason):
+    done = run("simulate", *args)
+    assert done.returncode == 2
+    assert reason in done.stderr and "lengthen dt or shorten the duration" in done.stderr

@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from .datafiles import json_text
 from .errors import SmofdiError
 
 __all__ = ["main", "build_parser"]
@@ -98,12 +99,15 @@ def _table(title: str, rows: Sequence[Sequence[str]]) -> str:
 
 
 def _matrix(title: str, M: np.ndarray) -> str:
-    return _table(title, [[f"{v: .5g}" for v in row] for row in np.atleast_2d(M)])
+    M = np.atleast_2d(M)
+    if M.size == 0:  # e.g. L0 of a fully measured system (n - p = 0 rows)
+        return f"{title} [] ({M.shape[0]} x {M.shape[1]})"
+    return _table(title, [[f"{v: .5g}" for v in row] for row in M])
 
 
 def _emit(args: argparse.Namespace, payload: dict, text: str) -> None:
     if args.json:
-        print(json.dumps(payload, default=float))
+        print(json_text(payload, indent=None))
     else:
         print(text)
 
@@ -334,6 +338,10 @@ def _campaign(args: argparse.Namespace) -> int:
         print(f"interrupted: finished chunks are stored in {args.out}; rerun with --resume",
               file=sys.stderr)
         return 130
+    recomputed = frame.attrs.get("recomputed") or {}
+    if recomputed:  # what the resume found and did
+        print("resume: recomputed " + "; ".join(f"chunk {k} ({why})" for k, why in
+                                                 sorted(recomputed.items())), file=sys.stderr)
     summary = write_summary(frame, args.out, config)
     head = {k: summary[k] for k in ("runs", "completed", "diverged", "failed",
                                     "false_alarm_rate", "detection_probability",

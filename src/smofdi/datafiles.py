@@ -10,7 +10,8 @@ from typing import Any
 
 from .errors import ConfigError
 
-__all__ = ["read_toml", "shipped_path", "check_keys", "require_number", "shipped_names"]
+__all__ = ["read_toml", "shipped_path", "check_keys", "require_number", "shipped_names",
+           "json_ready", "json_text"]
 
 
 def shipped_names(kind: str) -> list[str]:
@@ -70,3 +71,41 @@ def require_number(value: Any, where: str, positive: bool = False) -> float:
     if positive and number <= 0.0:
         raise ConfigError(f"{where}: value must be positive, got {number}")
     return number
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays as Python numbers and lists, and every
+    non-finite number as ``None``: what standard JSON can hold (``NaN`` is not JSON)."""
+    import math
+
+    import numpy as np
+
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_ready(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if value is None or isinstance(value, str):
+        return value
+    if type(value).__name__ in ("NAType", "NaTType"):  # pandas' missing values
+        return None
+    try:  # other scalars with a float value
+        number = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    return number if math.isfinite(number) else None
+
+
+def json_text(value: Any, indent: int | None = 2) -> str:
+    """Standard JSON of ``value`` (:func:`json_ready`; a non-finite number cannot slip
+    through)."""
+    import json
+
+    return json.dumps(json_ready(value), indent=indent, allow_nan=False)

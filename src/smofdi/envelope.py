@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from .closed_loop import closed_loop
+from .datafiles import json_text
 from .detection.calibration import calibrated_scheme, calibration_scenarios
 from .faults import Stuck
 from .models.hsv import HSVModel
@@ -171,7 +172,7 @@ def envelope_map(out, settings: EnvelopeSettings | None = None, model: HSVModel 
     elapsed = time.perf_counter() - started
     report = _payload(s, model, points, trimmed, results, along, scheduled, single, elapsed,
                       trajectories)
-    (out / "envelope.json").write_text(json.dumps(report, indent=2, default=float))
+    (out / "envelope.json").write_text(json_text(report))
     figures = {metric: _heatmaps(s, points, trimmed, results, metric)
                for metric in ("false_alarm_rate", "detection_delay", "isolation_rate")}
     for metric, png in figures.items():

@@ -30,6 +30,7 @@ from pathlib import Path
 from ..datafiles import check_keys, read_toml, require_number
 from ..detection.calibration import INITIAL_SPREAD
 from ..errors import ConfigError
+from ..simulation.scenario import MAX_STEPS
 from ..simulation.sensors import Sensors
 
 __all__ = ["CampaignConfig", "load_campaign", "campaign_from_dict"]
@@ -134,6 +135,9 @@ def _campaign_table(c: dict, source: str) -> dict:
             kw[key] = require_number(c[key], f"[campaign] {key}", positive=True)
     if kw.get("dt", 0.01) > kw.get("duration", 20.0):
         raise ConfigError("[campaign] dt must not exceed the duration")
+    if kw.get("duration", 20.0) / kw.get("dt", 0.01) > MAX_STEPS:
+        raise ConfigError(f"[campaign] duration / dt makes more than {MAX_STEPS:.0e} steps a "
+                          f"run: lengthen dt or shorten the duration")
     if "maneuver" in c:
         if c["maneuver"] not in ("none", "doublet", "sines"):
             raise ConfigError(f"[campaign] maneuver: expected none, doublet or sines, got "

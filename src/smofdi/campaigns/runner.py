@@ -9,6 +9,7 @@ number of workers.
 from __future__ import annotations
 
 import os
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -21,7 +22,7 @@ from .config import CampaignConfig
 from .context import prepare
 from .draws import draw_run
 from .execution import execute_chunk, run_one
-from .store import CampaignStore, chunk_ids
+from .store import CampaignStore, chunk_identity, chunk_ids
 
 __all__ = ["run_campaign", "remote_chunk"]
 
@@ -34,33 +35,78 @@ def remote_chunk(config_dict: dict, threshold: dict, runs: list[int]):
     return execute_chunk(config, Threshold(**threshold), runs, workers=1)
 
 
-def _run_local(config, threshold, todo, store, bar, workers):
+#: chunks in flight per worker: enough that no worker idles while a chunk is written, few
+#: enough that memory is bounded by the chunk, not the campaign
+IN_FLIGHT_PER_WORKER = 2
+#: [s] how long a --scheduler address may take to answer
+SCHEDULER_TIMEOUT = 10.0
+
+
+def _run_local(config, threshold, todo, store, bar, workers, identity_of):
     # one pool for the whole campaign: workers run ahead into the next chunks while a
-    # finished chunk is written, so no thread idles at chunk boundaries
-    pool = ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1)
+    # finished chunk is written, so no thread idles at chunk boundaries; the runs are drawn
+    # and submitted chunk by chunk, a bounded number of chunks ahead
+    workers = workers or os.cpu_count() or 1
+    pool = ThreadPoolExecutor(max_workers=workers)
+    pending: deque = deque()
+    chunks = iter(todo)
     try:
-        pending = [(k, [pool.submit(run_one, config, threshold, draw_run(config, run))
-                        for run in r]) for k, r in todo]
-        for k, futures in pending:
+        while True:
+            while len(pending) < IN_FLIGHT_PER_WORKER * workers:
+                k, r = next(chunks, (None, None))
+                if k is None:
+                    break
+                pending.append((k, r, [pool.submit(run_one, config, threshold,
+                                                   draw_run(config, run)) for run in r]))
+            if not pending:
+                break
+            k, r, futures = pending.popleft()
             rows = [f.result() for f in futures]
-            store.write(k, rows)
+            store.write(k, rows, identity_of(k, r))
             bar.update(len(rows))
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _run_dask(config, threshold, todo, store, bar, scheduler):
-    from distributed import Client, as_completed
+def _connect(scheduler: str):
+    """A ``dask.distributed`` client of ``scheduler``, or an error naming the address."""
+    from distributed import Client
 
-    with Client(scheduler) as client:
-        payload = config.to_dict()
-        futures = {client.submit(remote_chunk, payload, threshold.to_dict(),
-                                 list(r), key=f"smofdi-{config.digest()}-{k}", retries=3): k
-                   for k, r in todo}
-        for future in as_completed(futures):
-            rows = future.result()
-            store.write(futures[future], rows)
-            bar.update(len(rows))
+    try:
+        return Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+    except (OSError, TimeoutError) as exc:
+        raise ConfigError(f"cannot reach the Dask scheduler at {scheduler!r} within "
+                          f"{SCHEDULER_TIMEOUT:g} s ({type(exc).__name__}); check --scheduler "
+                          f"or run locally with --workers") from None
+
+
+def _run_dask(config, threshold, todo, store, bar, client, identity_of):
+    from distributed import as_completed
+
+    payload = config.to_dict()
+    chunks = iter(todo)
+
+    def submit(k, r):
+        return client.submit(remote_chunk, payload, threshold.to_dict(), list(r),
+                             key=f"smofdi-{config.digest()}-{k}", retries=3)
+
+    futures = {}
+    limit = IN_FLIGHT_PER_WORKER * max(len(client.scheduler_info().get("workers", {})), 1)
+    for k, r in chunks:
+        futures[submit(k, r)] = (k, r)
+        if len(futures) >= limit:
+            break
+    queue = as_completed(list(futures))
+    for future in queue:
+        k, r = futures.pop(future)
+        rows = future.result()
+        store.write(k, rows, identity_of(k, r))
+        bar.update(len(rows))
+        following = next(chunks, None)
+        if following is not None:
+            nxt = submit(*following)
+            futures[nxt] = following
+            queue.add(nxt)
 
 
 def run_campaign(config: CampaignConfig, out: str | Path, *, workers: int | None = None,
@@ -69,26 +115,45 @@ def run_campaign(config: CampaignConfig, out: str | Path, *, workers: int | None
     """Run (or resume) a campaign into ``out``; returns one row per run.
 
     ``workers`` threads locally (default all cores), or the ``dask.distributed`` cluster at
-    ``scheduler``. ``runs`` caps the number of runs.
+    ``scheduler``. ``runs`` caps the number of runs. On resume every stored chunk is verified
+    (:meth:`CampaignStore.verify`); the ones that are damaged or not this campaign's are
+    recomputed, and ``frame.attrs["recomputed"]`` says which and why.
     """
     total = min(config.runs, runs) if runs else config.runs
     store = CampaignStore(out)
-    store.folder.mkdir(parents=True, exist_ok=True)
-    manifest = store.manifest()
-    if manifest is not None and resume:
-        threshold = Threshold(**manifest["threshold"])
-        if manifest["digest"] != config.digest():
+    if not resume and (store.manifest_path.exists() or store.holds_chunks()):
+        raise ConfigError(f"{store.folder} already holds a campaign; pass --resume to "
+                          f"continue it or choose another --out")
+    existing = None
+    if resume:
+        try:
+            existing = store.manifest()
+        except ConfigError:  # damaged: rebuilt from the campaign file, chunks verified
+            existing = None
+        if existing is not None and existing["digest"] != config.digest():
             raise ConfigError(f"{store.folder} holds a different campaign; use another --out")
-    else:
-        threshold = prepare(config)
-    threshold = store.start(config, threshold, total, resume)
-    chunks = chunk_ids(config, total)
-    done = store.done()
-    todo = [(k, r) for k, r in chunks if k not in done]
-    with tqdm(total=total, initial=sum(len(r) for k, r in chunks if k in done), unit="run",
-              disable=not progress, desc=config.name, dynamic_ncols=True) as bar:
-        if scheduler:
-            _run_dask(config, threshold, todo, store, bar, scheduler)
-        else:
-            _run_local(config, threshold, todo, store, bar, workers)
-    return store.read()
+    client = _connect(scheduler) if scheduler else None
+    try:
+        threshold = Threshold(**existing["threshold"]) if existing is not None \
+            else prepare(config)
+        store.folder.mkdir(parents=True, exist_ok=True)
+        threshold = store.start(config, threshold, total, resume)
+
+        def identity_of(k, r):
+            return chunk_identity(config, threshold, k, r)
+
+        chunks = chunk_ids(config, total)
+        done, problems = store.verify(chunks, identity_of)
+        todo = [(k, r) for k, r in chunks if k not in done]
+        with tqdm(total=total, initial=sum(len(r) for k, r in chunks if k in done), unit="run",
+                  disable=not progress, desc=config.name, dynamic_ncols=True) as bar:
+            if client is not None:
+                _run_dask(config, threshold, todo, store, bar, client, identity_of)
+            else:
+                _run_local(config, threshold, todo, store, bar, workers, identity_of)
+    finally:
+        if client is not None:
+            client.close()
+    frame = store.read(chunks)
+    frame.attrs["recomputed"] = {int(k): v for k, v in problems.items()}
+    return frame

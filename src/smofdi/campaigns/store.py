@@ -1,10 +1,23 @@
 """The campaign store: ``OUT/campaign.json`` (configuration, digest, threshold) and one
 Parquet file per finished chunk, ``OUT/chunks/chunk-NNNNN.parquet``, each written atomically
-(a temporary file renamed into place), so an interrupted campaign resumes from its chunks."""
+(a temporary file renamed into place), so an interrupted campaign resumes from its chunks.
+
+The store knows what it holds. Every chunk carries its identity in its Parquet metadata
+(the campaign's digest, the threshold's, the chunk number and its run-id range) and has a
+SHA-256 checksum of its file, ``OUT/checksums/chunk-NNNNN.sha256``, written after the chunk
+(``chunks/`` holds only Parquet files, so it reads as one dataset).
+:meth:`CampaignStore.verify` counts a chunk as done only when the file reads, its checksum
+matches, its identity is this campaign's and this chunk's, and it holds exactly the run ids
+of its range; any other chunk is recomputed, and the reason is reported. So a resume with
+another ``--runs``, a chunk copied from another campaign or over another chunk, a truncated,
+empty or corrupted chunk, or a missing or damaged ``campaign.json`` ends with every run id
+exactly once, equal to an uninterrupted campaign of that size.
+"""
 
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -17,7 +30,7 @@ from ..detection.decision import Threshold
 from ..errors import ConfigError
 from .config import CampaignConfig
 
-__all__ = ["CampaignStore", "chunk_ids", "typed_rows"]
+__all__ = ["CampaignStore", "chunk_ids", "chunk_identity", "threshold_digest", "typed_rows"]
 
 _FLOATS = ("size", "onset", "size2", "onset2", "eta_amplitude", "mass_scale", "mach_offset",
            "altitude_offset", "t_end",
@@ -40,6 +53,31 @@ def chunk_ids(config: CampaignConfig, runs: int) -> list[tuple[int, range]]:
     size = config.chunk_size
     return [(k, range(k * size, min((k + 1) * size, runs)))
             for k in range((runs + size - 1) // size)]
+
+
+#: the Parquet metadata key of a chunk's identity
+IDENTITY_KEY = b"smofdi.chunk"
+
+
+def threshold_digest(threshold: Threshold) -> str:
+    """A short hash of the threshold the runs are decided with."""
+    text = json.dumps(threshold.to_dict(), sort_keys=True, default=float)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def chunk_identity(config: CampaignConfig, threshold: Threshold, chunk: int, runs: range
+                   ) -> dict:
+    """What a chunk of this campaign must say about itself."""
+    return {"campaign": config.digest(), "threshold": threshold_digest(threshold),
+            "chunk": int(chunk), "runs": [int(runs.start), int(runs.stop)]}
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 #: every column of a result row, in the stored order: the draws, then the outcome
@@ -87,33 +125,60 @@ def typed_rows(rows: list[dict]) -> pd.DataFrame:
 
 
 class CampaignStore:
-    """``OUT/campaign.json`` and ``OUT/chunks/chunk-NNNNN.parquet``."""
+    """``OUT/campaign.json``, ``OUT/chunks/chunk-NNNNN.parquet`` and
+    ``OUT/checksums/chunk-NNNNN.sha256``."""
 
     def __init__(self, folder: str | Path):
         self.folder = Path(folder)
         self.chunks = self.folder / "chunks"
 
+    @property
+    def manifest_path(self) -> Path:
+        return self.folder / "campaign.json"
+
     def manifest(self) -> dict | None:
-        path = self.folder / "campaign.json"
-        return json.loads(path.read_text()) if path.exists() else None
+        """The stored manifest, ``None`` when there is none; :class:`ConfigError` naming the
+        file when it is damaged (not JSON, or without the digest and a valid threshold)."""
+        path = self.manifest_path
+        if not path.exists():
+            return None
+        try:
+            manifest = json.loads(path.read_text())
+            if not isinstance(manifest, dict) or not isinstance(manifest.get("digest"), str):
+                raise ValueError("no campaign digest")
+            Threshold(**manifest["threshold"])
+        except (ValueError, KeyError, TypeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{path} is damaged ({type(exc).__name__}: {exc}); pass "
+                              f"--resume to rebuild it from the campaign file (every chunk "
+                              f"is verified) or choose another --out") from None
+        return manifest
+
+    def holds_chunks(self) -> bool:
+        return self.chunks.exists() and any(self.chunks.glob("chunk-*.parquet"))
 
     def start(self, config: CampaignConfig, threshold: Threshold, runs: int, resume: bool
               ) -> Threshold:
         """Write the manifest of a new campaign, or check the one being resumed; returns the
         threshold the runs use (the stored one when resuming)."""
-        existing = self.manifest()
-        if existing is not None:
+        try:
+            existing = self.manifest()
+        except ConfigError:
+            if not resume:
+                raise
+            existing = None  # rebuilt below; the chunks are verified against it
+        if existing is not None or self.holds_chunks():
             if not resume:
                 raise ConfigError(f"{self.folder} already holds a campaign; pass --resume to "
                                   f"continue it or choose another --out")
-            if existing["digest"] != config.digest():
+            if existing is not None and existing["digest"] != config.digest():
                 raise ConfigError(f"{self.folder} holds a different campaign (digest "
                                   f"{existing['digest']} != {config.digest()}); use another --out")
-            return Threshold(**existing["threshold"])
+            if existing is not None:
+                threshold = Threshold(**existing["threshold"])
         self.chunks.mkdir(parents=True, exist_ok=True)
         manifest = {"config": config.to_dict(), "digest": config.digest(), "runs": runs,
                     "threshold": threshold.to_dict()}
-        self._atomic(self.folder / "campaign.json", json.dumps(manifest, indent=2).encode())
+        self._atomic(self.manifest_path, json.dumps(manifest, indent=2).encode())
         return threshold
 
     def _atomic(self, path: Path, data: bytes) -> None:
@@ -124,25 +189,80 @@ class CampaignStore:
     def path(self, chunk: int) -> Path:
         return self.chunks / f"chunk-{chunk:05d}.parquet"
 
-    def done(self) -> set[int]:
-        if not self.chunks.exists():
-            return set()
-        return {int(p.stem.split("-")[1]) for p in self.chunks.glob("chunk-*.parquet")}
+    def checksum_path(self, chunk: int) -> Path:
+        return self.folder / "checksums" / f"chunk-{chunk:05d}.sha256"
 
-    def write(self, chunk: int, rows: list[dict]) -> None:
+    def write(self, chunk: int, rows: list[dict], identity: dict) -> None:
         """One chunk's rows, written straight by pyarrow against :func:`schema` (a failed
-        run leaves its outcome columns empty)."""
+        run leaves its outcome columns empty), with its ``identity`` in the metadata, then
+        its checksum."""
         columns = {name: [_cell(row.get(name)) for row in rows] for name in COLUMNS}
         for name in _FLOATS:  # a missing number is NaN, as pandas reads it
             columns[name] = [float("nan") if v is None else float(v) for v in columns[name]]
         table = pa.Table.from_pydict(columns, schema=schema())
-        tmp = self.path(chunk).with_suffix(f".tmp{os.getpid()}")
+        table = table.replace_schema_metadata({**(table.schema.metadata or {}),
+                                               IDENTITY_KEY: json.dumps(identity).encode()})
+        path = self.path(chunk)
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
         pq.write_table(table, tmp)
-        os.replace(tmp, self.path(chunk))
+        checksum = _sha256(tmp)
+        os.replace(tmp, path)
+        self.checksum_path(chunk).parent.mkdir(exist_ok=True)
+        self._atomic(self.checksum_path(chunk), checksum.encode())
 
-    def read(self) -> pd.DataFrame:
-        files = sorted(self.chunks.glob("chunk-*.parquet"))
+    def check(self, chunk: int, identity: dict) -> str | None:
+        """Why chunk ``chunk`` is not the finished chunk ``identity`` describes (``None``:
+        it is)."""
+        path, checksum = self.path(chunk), self.checksum_path(chunk)
+        if not path.exists():
+            return "missing"
+        if not checksum.exists():
+            return "no checksum (written while the campaign was stopped?)"
+        if _sha256(path) != checksum.read_text().strip():
+            return "checksum mismatch (truncated or corrupted)"
+        try:
+            stored = json.loads(pq.read_schema(path).metadata[IDENTITY_KEY])
+            runs = pq.read_table(path, columns=["run"]).column("run").to_pylist()
+        except Exception as exc:  # a file that is not a readable chunk of ours
+            return f"unreadable ({type(exc).__name__}: {' '.join(str(exc).split())[:80]})"
+        for key, what in (("campaign", "another campaign's"), ("threshold",
+                          "decided with another threshold"), ("chunk", "another chunk's"),
+                          ("runs", "another run range")):
+            if stored.get(key) != identity[key]:
+                return f"{what} ({key} {stored.get(key)} != {identity[key]})"
+        if runs != list(range(*identity["runs"])):
+            return "its run ids are not its range"
+        return None
+
+    def verify(self, chunks, identity_of) -> tuple[set[int], dict[int, str]]:
+        """``(done, problems)``: the chunks that are finished and this campaign's, and, for
+        the others present on disk, why they are recomputed. ``identity_of(k, runs)`` gives
+        each chunk's expected identity."""
+        done, problems = set(), {}
+        for k, runs in chunks:
+            if not self.path(k).exists():
+                continue
+            reason = self.check(k, identity_of(k, runs))
+            if reason is None:
+                done.add(k)
+            else:
+                problems[k] = reason
+        return done, problems
+
+    def read(self, chunks=None) -> pd.DataFrame:
+        """The rows of ``chunks`` (``(k, runs)`` pairs; default every chunk file), sorted by
+        run; with ``chunks``, every run id of theirs exactly once or a :class:`ConfigError`."""
+        if chunks is None:
+            files = sorted(self.chunks.glob("chunk-*.parquet"))
+        else:
+            files = [self.path(k) for k, _ in chunks]
         if not files:
             return pd.DataFrame()
         frame = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
-        return frame.sort_values("run").reset_index(drop=True)
+        frame = frame.sort_values("run").reset_index(drop=True)
+        if chunks is not None:
+            expected = [r for _, runs in chunks for r in runs]
+            if frame.run.tolist() != sorted(expected):
+                raise ConfigError(f"{self.chunks} does not hold each run exactly once after "
+                                  f"the campaign; rerun with --resume")
+        return frame

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..datafiles import json_text
+
 __all__ = ["summarise_campaign", "write_summary", "roc_curve"]
 
 
@@ -239,7 +241,7 @@ def _survival_html(survival: dict | None) -> str:
     table = (pd.DataFrame(survival["by_kind_actuator"]).to_html(index=False, float_format="%.3g")
              if survival.get("by_kind_actuator") else "")
     return ("<h2>Survival (completed, attitude error under 0.01 rad over the last 5 s)</h2>"
-            f"<pre>{json.dumps(head, indent=2, default=float)}</pre>{table}")
+            f"<pre>{json_text(head)}</pre>{table}")
 
 
 def write_summary(frame: pd.DataFrame, folder: str | Path, config=None) -> dict:
@@ -261,7 +263,7 @@ def write_summary(frame: pd.DataFrame, folder: str | Path, config=None) -> dict:
             if config.scheduled else "designed at the model's flight condition",
             "fault_tolerant_control": "every faulty run flown with and without it"
             if config.ftc else "none"}
-    (folder / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    (folder / "summary.json").write_text(json_text(summary))
     figures = _figures(frame, summary)
     for name, data in figures.items():
         (folder / name).write_bytes(data)
@@ -278,7 +280,7 @@ def write_summary(frame: pd.DataFrame, folder: str | Path, config=None) -> dict:
             "img{max-width:100%}</style></head><body><h1>Campaign summary</h1>"
             + (f"<pre>{json.dumps(summary['conditions'], indent=2)}</pre>"
                if "conditions" in summary else "")
-            + f"<pre>{json.dumps(head, indent=2, default=float)}</pre>"
+            + f"<pre>{json_text(head)}</pre>"
             + _survival_html(summary["survival"])
             + f"<h2>By fault kind, actuator and size</h2>{table}{images}</body></html>")
     (folder / "report.html").write_text(html)

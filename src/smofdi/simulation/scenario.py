@@ -104,6 +104,10 @@ class Maneuver:
 
 
 _DEG = math.pi / 180.0
+#: the most integration steps a scenario may ask for (80 MB per state of the time grid),
+#: and the most samples it may record (each holds every observer's signals)
+MAX_STEPS = 10_000_000
+MAX_SAMPLES = 1_000_000
 MANEUVERS: dict[str, Maneuver] = {
     "none": Maneuver("none"),
     # repeated angle-of-attack and sideslip doublets through the fault window
@@ -205,6 +209,11 @@ class Scenario:
             raise ValueError(f"duration must be a positive finite time, got {self.duration}")
         if not (math.isfinite(self.dt) and 0 < self.dt <= self.duration):
             raise ValueError(f"dt must be positive and at most the duration, got {self.dt}")
+        steps = self.duration / self.dt
+        if steps > MAX_STEPS:
+            raise ValueError(f"duration {self.duration:g} s at dt {self.dt:g} s makes "
+                             f"{steps:.3g} steps, more than {MAX_STEPS:.0e}: lengthen dt or "
+                             f"shorten the duration")
         object.__setattr__(self, "faults", tuple(self.faults))
         for fault in self.faults:
             if not isinstance(fault, Fault):
@@ -238,6 +247,13 @@ class Scenario:
             if not (math.isfinite(self.output_dt) and 0 < self.output_dt <= self.duration):
                 raise ValueError(f"output_dt must be positive and at most the duration, got "
                                  f"{self.output_dt}")
+        interval = self.output_dt if self.output_dt is not None else \
+            self.dt * int(self.record_every)
+        if self.duration / interval > MAX_SAMPLES:
+            raise ValueError(f"recording every {interval:g} s over {self.duration:g} s makes "
+                             f"{self.duration / interval:.3g} samples, more than "
+                             f"{MAX_SAMPLES:.0e}: record fewer (record_every, output_dt) or "
+                             f"shorten the duration")
 
     def breakpoints(self) -> np.ndarray:
         """Times the step grid must land on: 0, the end, fault and manoeuvre switches."""
