@@ -115,3 +115,27 @@ def test_step_counts_beyond_the_budget_are_refused(args, reason):
     done = run("simulate", *args)
     assert done.returncode == 2
     assert reason in done.stderr and "lengthen dt or shorten the duration" in done.stderr
+
+
+def test_output_locations_are_guarded(tmp_path):
+    """Nothing is written into a folder that holds someone else's files, a file, an empty
+    name or a folder given as --plot; each refusal names the place and the fix, before any
+    work."""
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    cases = [
+        (("paper", "--out", str(foreign)), "--force"),
+        (("campaign", "--example", "paper", "--out", str(foreign)), "holds no smofdi campaign"),
+        (("compare", "--example", "paper", "--out", str(foreign)), "holds no smofdi compare"),
+        (("envelope", "--out", str(foreign)), "holds no smofdi envelope"),
+        (("paper", "--out", ""), "--out is empty"),
+        (("envelope", "--out", str(foreign / "notes.txt")), "is a file, not a folder"),
+        (("simulate", "--plot", str(tmp_path)), "is a folder"),
+        (("simulate", "--plot", str(tmp_path / "missing" / "run.png")), "does not exist"),
+    ]
+    for args, reason in cases:
+        done = run(*args)
+        assert done.returncode == 2 and reason in done.stderr, (args, done.stderr)
+    assert sorted(p.name for p in foreign.iterdir()) == ["notes.txt"]
+    assert (foreign / "notes.txt").read_text() == "mine"

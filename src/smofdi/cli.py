@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from .datafiles import json_text
+from .datafiles import json_text, output_file, output_folder
 from .errors import SmofdiError
 
 __all__ = ["main", "build_parser"]
@@ -211,6 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run the study on the own nonlinear model and the printed linear model; "
                     "write figures, report.md, report.html, audit.json, results.json.")
     paper_parser.add_argument("--out", default="smofdi-paper", help="folder (./smofdi-paper)")
+    paper_parser.add_argument("--force", action="store_true",
+                              help="write into a non-empty folder that holds no paper output")
     paper_parser.add_argument("--duration", type=_positive_float, default=20.0,
                               help="seconds per run, more than 10 (20)")
     paper_parser.add_argument("--calibration-runs", type=_integer(2), default=40,
@@ -241,6 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "point and with the scheduled (TS-fuzzy) one; write heatmaps (PNG), "
                     "envelope.json and envelope.html into OUT.")
     envelope_parser.add_argument("--out", required=True, help="output folder")
+    envelope_parser.add_argument("--force", action="store_true",
+                                 help="write into a non-empty folder that holds no envelope "
+                                      "output")
     envelope_parser.add_argument("--mach", type=_span, default=(10.0, 18.0, 0.5),
                                  metavar="FIRST:LAST:STEP", help="the map's Mach numbers "
                                  "(10:18:0.5)")
@@ -296,6 +301,7 @@ def _paper(args: argparse.Namespace) -> int:
 
     if args.duration <= 10.0:
         raise ValueError("--duration must exceed 10 s: the faults act over 5-10 s")
+    output_folder(args.out, "paper", args.force)
     written = reproduce(args.out, duration=args.duration, calibration_runs=args.calibration_runs,
                         seed=args.seed, quiet=args.quiet)
     figures = sum(len(v) for v in written["figures"].values())
@@ -310,6 +316,9 @@ def _add_campaign_source(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--example", help="a shipped campaign instead of FILE: paper, "
                         "realistic, benchmark, sizes, sizes_ploe, two_faults, trajectory")
     parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a non-empty folder that holds no output of this "
+                             "command")
     parser.add_argument("--runs", type=_integer(1), help="cap the number of runs")
     parser.add_argument("--workers", type=_integer(1),
                         help="local worker threads (default: all cores)")
@@ -331,6 +340,7 @@ def _campaign(args: argparse.Namespace) -> int:
     config = _campaign_config(args)
     if args.scheduler and args.workers:
         raise ValueError("give --workers (local) or --scheduler (Dask), not both")
+    output_folder(args.out, "campaign", args.force)
     try:
         frame = run_campaign(config, args.out, workers=args.workers, scheduler=args.scheduler,
                              resume=args.resume, runs=args.runs, progress=not args.quiet)
@@ -356,6 +366,7 @@ def _compare(args: argparse.Namespace) -> int:
     from .campaigns.compare import compare, comparison_table
 
     config = _campaign_config(args)
+    output_folder(args.out, "compare", args.force)
     frame = compare(config, args.out, runs=args.runs, workers=args.workers,
                     progress=not args.quiet)
     table = comparison_table(frame)
@@ -391,6 +402,7 @@ def _envelope(args: argparse.Namespace) -> int:
         calibration_runs=args.calibration_runs, seed=args.seed,
         sensors=Sensors(noise_std=args.noise, frame_rate=args.frame_rate))
     say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr))
+    output_folder(args.out, "envelope", args.force)
     report = envelope_map(args.out, settings, progress=say)
     rows = [["scheme", "points", "with false alarms", "worst delay [s]", "lowest isolation"]]
     for name, summary in report["summary"].items():
@@ -532,6 +544,8 @@ def _simulate(args: argparse.Namespace) -> int:
     from .closed_loop import closed_loop
     from .detection.calibration import calibrated_scheme
 
+    if args.plot:
+        output_file(args.plot)
     scenario = _scenario_from_args(args)
     if args.ftc and (args.scheduled or scenario.trajectory is not None):
         raise ValueError("--ftc reconfigures a loop designed at one flight condition: leave "

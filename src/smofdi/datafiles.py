@@ -1,4 +1,5 @@
-"""Reading TOML data files with strict key checking."""
+"""Data files: reading TOML with strict key checking, writing standard JSON, and checking the
+places a command writes to before it works."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from typing import Any
 from .errors import ConfigError
 
 __all__ = ["read_toml", "shipped_path", "check_keys", "require_number", "shipped_names",
-           "json_ready", "json_text"]
+           "json_ready", "json_text", "output_folder", "output_file", "OUTPUT_MARKERS"]
 
 
 def shipped_names(kind: str) -> list[str]:
@@ -109,3 +110,51 @@ def json_text(value: Any, indent: int | None = 2) -> str:
     import json
 
     return json.dumps(json_ready(value), indent=indent, allow_nan=False)
+
+
+#: the files that mark each command's own output folder
+OUTPUT_MARKERS = {"paper": ("report.md", "audit.json"), "campaign": ("campaign.json", "chunks"),
+                  "compare": ("comparison.json",), "envelope": ("envelope.json",)}
+
+
+def output_folder(out: str | Path, kind: str, force: bool = False) -> Path:
+    """Check ``out`` before a command of ``kind`` writes there: not empty text, not a file,
+    empty or holding that command's own output (:data:`OUTPUT_MARKERS`) unless ``force``,
+    and writable (created when missing). Returns the folder; ``ValueError`` naming the folder
+    and the fix otherwise."""
+    import tempfile
+
+    if not str(out).strip():
+        raise ValueError("--out is empty: give the folder to write into")
+    folder = Path(out)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"--out {folder} is a file, not a folder: give a folder")
+    if folder.is_dir() and any(folder.iterdir()) and not force and not any(
+            (folder / marker).exists() for marker in OUTPUT_MARKERS[kind]):
+        raise ValueError(f"--out {folder} is not empty and holds no smofdi {kind} output "
+                         f"(no {' or '.join(OUTPUT_MARKERS[kind])}): choose an empty or new "
+                         f"folder, or pass --force to write into it")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        raise ValueError(f"--out {folder} is not writable ({exc.strerror or exc}): choose "
+                         f"another folder") from None
+    return folder
+
+
+def output_file(path: str | Path, option: str = "--plot") -> Path:
+    """Check a file a command will write: not a folder, its folder exists and is writable."""
+    import os
+
+    path = Path(path)
+    if not str(path).strip():
+        raise ValueError(f"{option} is empty: give the file to write")
+    if path.is_dir():
+        raise ValueError(f"{option} {path} is a folder: give a file name, e.g. {path / 'run.png'}")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise ValueError(f"{option} {path}: the folder {parent} does not exist or is not "
+                         f"writable")
+    return path
