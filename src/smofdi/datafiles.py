@@ -32,6 +32,10 @@ def shipped_path(kind: str, name: str) -> Path:
     return Path(str(file))
 
 
+#: the largest data file read (the shipped ones are under 20 KiB)
+MAX_FILE_BYTES = 1 << 20
+
+
 def read_toml(name_or_path: str | Path, kind: str) -> tuple[dict[str, Any], str]:
     """Load a TOML file given as a shipped name or a path. Returns the data and its origin."""
     path = Path(name_or_path)
@@ -39,9 +43,20 @@ def read_toml(name_or_path: str | Path, kind: str) -> tuple[dict[str, Any], str]
         path = shipped_path(kind, str(name_or_path))
     try:
         with open(path, "rb") as handle:
-            return tomllib.load(handle), str(path)
+            data = handle.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise ConfigError(f"{kind} file {str(path)!r} does not exist") from None
+    except OSError as exc:  # a folder, no permission, a device that fails
+        raise ConfigError(f"{kind} file {str(path)!r} cannot be read "
+                          f"({exc.strerror or type(exc).__name__})") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(f"{kind} file {str(path)!r} is larger than {MAX_FILE_BYTES // 1024} "
+                          f"KiB: not a smofdi data file")
+    try:
+        return tomllib.loads(data.decode("utf-8")), str(path)
+    except UnicodeDecodeError:
+        raise ConfigError(f"{kind} file {str(path)!r} is not text (binary or not UTF-8)") \
+            from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: not valid TOML: {exc}") from None
 
@@ -52,7 +67,11 @@ def check_keys(
     required: set[str] | frozenset[str],
     optional: set[str] | frozenset[str] = frozenset(),
 ) -> None:
-    """Reject unknown and missing keys of ``table``, naming them and the table."""
+    """Reject a value that is not a table, and unknown and missing keys of ``table``,
+    naming them and the table."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: expected a table of keys, got {type(table).__name__} "
+                          f"{table!r}")
     unknown = sorted(set(table) - set(required) - set(optional))
     if unknown:
         allowed = sorted(set(required) | set(optional))

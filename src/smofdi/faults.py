@@ -264,6 +264,9 @@ def parse_fault(spec: str) -> Fault:
     except ValueError:
         raise ValueError(f"fault spec {spec!r}: actuator must be an integer and VALUE, START, "
                          f"END numbers (END may be inf)") from None
+    if kind == "hardover" and value not in (1.0, -1.0):
+        raise ValueError(f"fault spec {spec!r}: a hard-over's VALUE is its direction, +1 or -1 "
+                         f"(the position limit it drives to), got {parts[2]!r}")
     fields = {_VALUE_FIELD[kind]: int(value) if kind == "hardover" else value}
     if extra is not None:
         if kind != "oscillatory":

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["as_vector", "as_matrix", "check_finite"]
+__all__ = ["as_vector", "as_matrix", "check_finite", "real_array"]
 
 
 def check_finite(name: str, value: np.ndarray) -> None:
@@ -18,10 +18,7 @@ def check_finite(name: str, value: np.ndarray) -> None:
 
 def as_vector(name: str, value, size: int | None = None) -> np.ndarray:
     """Return ``value`` as a finite float vector, checking its length."""
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a numeric vector: {exc}") from None
+    array = real_array(name, value)
     if array.ndim == 0:
         array = array.reshape(1)
     if array.ndim != 1:
@@ -32,15 +29,35 @@ def as_vector(name: str, value, size: int | None = None) -> np.ndarray:
     return array
 
 
+def real_array(name: str, value) -> np.ndarray:
+    """``value`` as a float array when every entry is a real number; a string, a complex
+    number, a boolean or a ragged list is refused by name (``np.asarray(..., float)`` would
+    turn ``"1.5"`` into 1.5, and a complex entry into its real part with a warning)."""
+    if isinstance(value, np.ndarray) and value.dtype == np.float64:
+        return value  # the common case, as np.asarray(value, float) would
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric matrix (rows of equal length): "
+                         f"{' '.join(str(exc).split())[:120]}") from None
+    if raw.dtype.kind == "O":
+        bad = [v for v in raw.ravel() if isinstance(v, (bool, np.bool_))
+               or not isinstance(v, (int, float, np.integer, np.floating))]
+        if bad:
+            raise ValueError(f"{name} must hold real numbers, got {bad[0]!r}")
+    elif raw.dtype.kind not in "iuf":
+        what = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "strings"}.get(
+            raw.dtype.kind, f"{raw.dtype} entries")
+        raise ValueError(f"{name} must hold real numbers, got {what}")
+    return raw.astype(float)
+
+
 def as_matrix(name: str, value, shape: tuple[int | None, int | None] = (None, None)) -> np.ndarray:
     """Return ``value`` as a finite 2-D float array, checking the expected shape.
 
     ``None`` in ``shape`` accepts any size along that axis.
     """
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a numeric matrix: {exc}") from None
+    array = real_array(name, value)
     if array.ndim == 1 and shape[1] == 1:
         array = array.reshape(-1, 1)
     if array.ndim != 2:

@@ -318,6 +318,10 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
     """Validate a parsed campaign file, table by table."""
     check_keys(data, source, {"campaign", "faults"},
                {"model", "detector", "dispersion", "sensors", "trajectory"})
+    for name, table in data.items():
+        if not isinstance(table, dict):
+            raise ConfigError(f"{source} [{name}] must be a table of keys, got "
+                              f"{type(table).__name__} {table!r}")
     kw = _campaign_table(data["campaign"], source)
     kw.update(_model_table(data.get("model", {}), source))
     kw.update(_detector_table(data.get("detector", {}), source))

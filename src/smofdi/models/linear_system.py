@@ -16,7 +16,7 @@ from pathlib import Path
 import control
 import numpy as np
 
-from ..datafiles import check_keys, read_toml
+from ..datafiles import check_keys, read_toml, require_number
 from ..errors import ConfigError
 from ..validation import as_matrix
 
@@ -54,8 +54,19 @@ def load_linear_system(name_or_path: str | Path = "paper-linear") -> LinearSyste
         A, B, C, D = system_matrices(data["A"], data["B"], data["C"], data.get("D"))
     except ValueError as exc:
         raise ConfigError(f"{origin}: {exc}") from None
-    published = {k: (np.array(v, dtype=float) if isinstance(v, list) else v)
-                 for k, v in data.get("published", {}).items()}
+    table = data.get("published", {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"{origin}: [published] must be a table of the printed values, got "
+                          f"{table!r}")
+    published = {}
+    for key, value in table.items():  # validated like the rest: numbers and matrices
+        where = f"{origin} [published] {key}"
+        try:
+            published[key] = as_matrix(key, value) if isinstance(value, list) else \
+                require_number(value, where)
+        except ValueError as exc:
+            raise ConfigError(f"{where}: {exc}" if not str(exc).startswith(where)
+                              else str(exc)) from None
     return LinearSystem(str(data.get("name", Path(origin).stem)), A, B, C, D, published, origin)
 
 
