@@ -70,6 +70,9 @@ def same_rows(a: pd.DataFrame, b: pd.DataFrame) -> None:
     (lambda t: t + "\n[sensors]\ndelay = 900\n", "delay"),
     (lambda t: t.replace("[dispersion]", "[dispersion]\nnoise_std = [1e-4, 1e-4, 1e-4, 1e-4]"),
      "noise_std"),
+    (lambda t: t.replace("fault_duration = 3.0", "fault_duration = 1e-300"), "fault_duration"),
+    (lambda t: "trajectory = 3.0\n" + t, "trajectory"),
+    (lambda t: t.replace("duration = 8.0", "duration = 1e9"), "duration / dt"),
 ])
 def test_malformed_campaign_is_rejected_before_any_run(tmp_path, campaign_file, mutate, key):
     campaign_file.write_text(mutate(campaign_file.read_text()))

@@ -326,6 +326,10 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
     kw.update(_model_table(data.get("model", {}), source))
     kw.update(_detector_table(data.get("detector", {}), source))
     kw.update(_faults_table(data["faults"], source, kw.get("duration", 20.0)))
+    if kw.get("fault_duration", 5.0) < kw.get("dt", 0.01):
+        raise ConfigError(f"[faults] fault_duration ({kw['fault_duration']:g} s) must be at "
+                          f"least [campaign] dt ({kw.get('dt', 0.01):g} s): a shorter fault "
+                          f"ends within one step and every run would fail")
     kw.update(_dispersion_table(data.get("dispersion", {}), source))
     if "sensors" in data:
         kw.update(_sensors_table(data["sensors"], source, kw.get("duration", 20.0)))
