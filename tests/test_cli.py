@@ -64,6 +64,11 @@ def test_simulate_json_reports_detection(tmp_path):
     assert payload["detected"] and 5.0 <= payload["detection_time"] <= 5.1
     assert payload["isolated_actuator"] == 1 and payload["false_alarm"] is False
     assert plot.stat().st_size > 10_000
+    # the figure is signed as smofdi's: a later --plot may overwrite it, not a user's file
+    from smofdi.datafiles import FIGURE_SIGNATURE, output_file
+
+    assert FIGURE_SIGNATURE in plot.read_bytes()[:1 << 16]
+    assert output_file(plot) == plot
 
 
 def test_simulate_with_noisy_sensors_at_a_frame_rate():
@@ -133,6 +138,7 @@ def test_output_locations_are_guarded(tmp_path):
         (("envelope", "--out", str(foreign / "notes.txt")), "is a file, not a folder"),
         (("simulate", "--plot", str(tmp_path)), "is a folder"),
         (("simulate", "--plot", str(tmp_path / "missing" / "run.png")), "does not exist"),
+        (("simulate", "--plot", str(foreign / "notes.txt")), "not a figure smofdi drew"),
     ]
     for args, reason in cases:
         done = run(*args)

@@ -200,3 +200,68 @@ def test_system_matrices_with_odd_entries_are_refused(matrix, value):
         assert str(exc).strip()
         return
     assert isinstance(value, float) and math.isfinite(value)  # a usable number was accepted
+
+
+def _cli(argv):
+    """``smofdi.cli.main`` in this process: its exit code, or argparse's."""
+    import contextlib
+    import io
+
+    from smofdi.cli import main
+
+    stderr = io.StringIO()
+    with contextlib.redirect_stderr(stderr), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            code = main(argv)
+        except SystemExit as exit_:  # argparse refusing an option
+            code = exit_.code
+    return code, stderr.getvalue()
+
+
+ODD_TEXT = ["nan", "inf", "-inf", "-1", "0", "1e400", "1e-300", "", "abc", "1,2", "-0",
+            "/dev/null", "/tmp", "3"]
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@seed(5)
+@given(command=st.sampled_from(["trim", "linearize"]),
+       options=st.lists(st.tuples(st.sampled_from(["--mach", "--altitude", "--aero",
+                                                   "--vehicle", "--atmosphere",
+                                                   "--euler-terms"]),
+                                  st.sampled_from(ODD_TEXT + ["15", "33528", "winged-cone"])),
+                        min_size=1, max_size=3))
+def test_model_commands_exit_cleanly_on_any_option(command, options):
+    argv = [command] + [x for pair in options for x in pair]
+    code, stderr = _cli(argv)
+    assert code in (0, 2), (argv, code)
+    if code == 2:
+        assert stderr.strip(), argv
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@seed(9)
+@given(option=st.sampled_from(["--duration", "--dt", "--output-dt", "--fault", "--x0",
+                               "--noise", "--frame-rate", "--sensor-bias", "--quantization",
+                               "--delay", "--calibration-runs", "--seed", "--trajectory",
+                               "--maneuver", "--method", "--observer", "--plot"]),
+       value=st.sampled_from(ODD_TEXT + ["stuck:9:0.1:5:10", "hardover:1:inf:5:10",
+                                         "0:99:1e9", "1,2,3", "nan,0,0,0"]))
+def test_simulate_refuses_odd_options_before_any_work(option, value):
+    """Each odd value either is refused with one line before the work starts or (a value
+    that is valid after all) is left to a normal run, which this test does not start."""
+    import argparse
+
+    from smofdi.cli import build_parser
+
+    try:
+        args = build_parser().parse_args(["simulate", option, value])
+    except SystemExit:
+        return  # argparse named the option
+    except argparse.ArgumentError:
+        return
+    from smofdi.cli import _scenario_from_args
+
+    try:
+        _scenario_from_args(args)
+    except ValueError as exc:
+        assert str(exc).strip()

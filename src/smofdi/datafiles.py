@@ -163,8 +163,14 @@ def output_folder(out: str | Path, kind: str, force: bool = False) -> Path:
     return folder
 
 
+#: the PNG text chunk smofdi's figures carry (``smofdi.plots.FIGURE_METADATA``)
+FIGURE_SIGNATURE = b"Software\x00smofdi"
+
+
 def output_file(path: str | Path, option: str = "--plot") -> Path:
-    """Check a file a command will write: not a folder, its folder exists and is writable."""
+    """Check a file a command will write: not a folder, not a file that smofdi did not
+    write (its figures carry :data:`FIGURE_SIGNATURE`), its folder exists and is
+    writable."""
     import os
 
     path = Path(path)
@@ -172,6 +178,12 @@ def output_file(path: str | Path, option: str = "--plot") -> Path:
         raise ValueError(f"{option} is empty: give the file to write")
     if path.is_dir():
         raise ValueError(f"{option} {path} is a folder: give a file name, e.g. {path / 'run.png'}")
+    if path.exists():
+        with path.open("rb") as handle:
+            head = handle.read(1 << 16)
+        if FIGURE_SIGNATURE not in head:
+            raise ValueError(f"{option} {path} exists and is not a figure smofdi drew: remove "
+                             f"it or give another file name")
     parent = path.parent if str(path.parent) else Path(".")
     if not parent.is_dir() or not os.access(parent, os.W_OK):
         raise ValueError(f"{option} {path}: the folder {parent} does not exist or is not "

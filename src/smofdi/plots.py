@@ -17,6 +17,9 @@ STATE_LABELS = (
 INPUT_LABELS = (r"$\delta_1$ right flap", r"$\delta_2$ left flap", r"$\delta_3$ right rudder",
                 r"$\delta_4$ left rudder")
 _ESTIMATE_STYLES = ("--", ":", "-.", (0, (5, 1)))
+#: written into every PNG a command draws, so that a later --plot knows the file is its own
+#: (:func:`smofdi.datafiles.output_file`)
+FIGURE_METADATA = {"Software": "smofdi"}
 
 
 def style():
@@ -155,7 +158,7 @@ def figure_run(result, diagnosis, path, title=None):
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, metadata=FIGURE_METADATA)
     plt.close(fig)
 
 
@@ -216,5 +219,5 @@ def figure_ftc(outcome, path, title=None):
         f"engaged at {rc.engage:.3f} s ({rc.mode}, actuator {', '.join(map(str, rc.actuators))})"
         if rc is not None else f"not engaged ({outcome.reason})")))
     fig.tight_layout()
-    fig.savefig(path)
+    fig.savefig(path, metadata=FIGURE_METADATA)
     plt.close(fig)

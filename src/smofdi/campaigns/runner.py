@@ -133,7 +133,12 @@ def run_campaign(config: CampaignConfig, out: str | Path, *, workers: int | None
         if existing is not None and existing["digest"] != config.digest():
             raise ConfigError(f"{store.folder} holds a different campaign; use another --out")
     client = _connect(scheduler) if scheduler else None
+    # the bar shows from the start: the calibration and the verification come first
+    bar = tqdm(total=total, unit="run", disable=not progress, desc=config.name,
+               dynamic_ncols=True)
     try:
+        if existing is None:
+            bar.set_postfix_str("calibrating the threshold")
         threshold = Threshold(**existing["threshold"]) if existing is not None \
             else prepare(config)
         store.folder.mkdir(parents=True, exist_ok=True)
@@ -143,15 +148,19 @@ def run_campaign(config: CampaignConfig, out: str | Path, *, workers: int | None
             return chunk_identity(config, threshold, k, r)
 
         chunks = chunk_ids(config, total)
+        if resume:
+            bar.set_postfix_str("verifying the stored chunks")
         done, problems = store.verify(chunks, identity_of)
         todo = [(k, r) for k, r in chunks if k not in done]
-        with tqdm(total=total, initial=sum(len(r) for k, r in chunks if k in done), unit="run",
-                  disable=not progress, desc=config.name, dynamic_ncols=True) as bar:
+        bar.update(sum(len(r) for k, r in chunks if k in done))
+        bar.set_postfix_str("")
+        with bar:
             if client is not None:
                 _run_dask(config, threshold, todo, store, bar, client, identity_of)
             else:
                 _run_local(config, threshold, todo, store, bar, workers, identity_of)
     finally:
+        bar.close()
         if client is not None:
             client.close()
     frame = store.read(chunks)
