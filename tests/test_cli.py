@@ -42,6 +42,8 @@ def test_readable_tables_without_json():
     (("simulate", "--frame-rate", "5"), "frame_rate must lie in 20-1000 Hz"),
     (("simulate", "--delay", "600", "--duration", "5"), "not shorter than the run"),
     (("simulate", "--observer", "continuous", "--delay", "2"), "use observer='discrete'"),
+    (("envelope", "--out", "never-written", "--altitude", "1e9:2e9:1"), "more than 200"),
+    (("paper", "--out", "never-written", "--duration", "1e9"), "steps, more than"),
 ])
 def test_bad_options_exit_non_zero_with_a_one_line_reason(args, reason):
     done = run(*args)

@@ -301,6 +301,9 @@ def _paper(args: argparse.Namespace) -> int:
 
     if args.duration <= 10.0:
         raise ValueError("--duration must exceed 10 s: the faults act over 5-10 s")
+    from .simulation import Scenario
+
+    Scenario(duration=args.duration, dt=0.01)  # the study's runs: checked before any work
     output_folder(args.out, "paper", args.force)
     written = reproduce(args.out, duration=args.duration, calibration_runs=args.calibration_runs,
                         seed=args.seed, quiet=args.quiet)
@@ -382,9 +385,18 @@ def _span(text: str) -> tuple[float, float, float]:
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r}: write FIRST:LAST:STEP, e.g. 10:18:0.5") \
             from None
-    if not (math.isfinite(first) and math.isfinite(last) and step > 0 and last >= first):
+    if not (math.isfinite(first) and math.isfinite(last) and math.isfinite(step) and step > 0
+            and last >= first):
         raise argparse.ArgumentTypeError(f"{text!r}: needs LAST >= FIRST and STEP > 0")
+    points = math.floor((last - first) / step) + 1
+    if points > MAX_SPAN_POINTS:
+        raise argparse.ArgumentTypeError(f"{text!r} makes {points:.3g} points, more than "
+                                         f"{MAX_SPAN_POINTS}: widen STEP or narrow the span")
     return first, last, step
+
+
+#: the most points one axis of the envelope map may have
+MAX_SPAN_POINTS = 200
 
 
 @command("envelope")
