@@ -96,8 +96,6 @@ def require_number(value: Any, where: str, positive: bool = False) -> float:
 def json_ready(value: Any) -> Any:
     """``value`` with numpy scalars and arrays as Python numbers and lists, and every
     non-finite number as ``None``: what standard JSON can hold (``NaN`` is not JSON)."""
-    import math
-
     import numpy as np
 
     if isinstance(value, dict):

@@ -31,18 +31,13 @@ failed one (``feasible``, with the moment deficit when not).
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.optimize
 
-from .design.allocation import (
-    Reconfiguration,
-    attainable,
-    moment_rows,
-    reconfigure,
-    trim_surfaces,
-)
+from .design.allocation import Reconfiguration, moment_rows, reconfigure, trim_check
 from .simulation.results import SimulationResult, Status
 
 __all__ = ["FTCSettings", "FTCOutcome", "FaultTolerantLoop", "MomentWindow", "attitude_error",
@@ -422,10 +417,19 @@ class FaultTolerantLoop:
         allocation.moment_rows`) at the trim state with the surfaces deflected by
         ``deflection`` (m,) from trim: what the surfaces left must bring back to zero."""
         pk = self.simulator.packed
+        rows, at_trim = self._trim_rates
+        return (np.asarray(self.simulator.dynamics(0.0, pk.loop.x_op,
+                                                   pk.loop.u_op + deflection), float)[rows]
+                - at_trim)
+
+    @functools.cached_property
+    def _trim_rates(self) -> tuple[list, np.ndarray]:
+        """The moment rows and the plant's rates at trim (computed once: the least
+        squares of the check call :meth:`trim_moments` hundreds of times)."""
+        pk = self.simulator.packed
         rows = list(moment_rows(pk.state_names))
-        x_op, u_op = pk.loop.x_op, pk.loop.u_op
-        return (np.asarray(self.simulator.dynamics(0.0, x_op, u_op + deflection), float)[rows]
-                - np.asarray(self.simulator.dynamics(0.0, x_op, u_op), float)[rows])
+        return rows, np.asarray(self.simulator.dynamics(0.0, pk.loop.x_op, pk.loop.u_op),
+                                float)[rows]
 
     def reconstructed_position(self, result: SimulationResult, actuator: int,
                                span: float = 0.05) -> float:
@@ -487,9 +491,8 @@ class FaultTolerantLoop:
         else:
             return None
         rows = list(moment_rows(self.simulator.packed.state_names))
-        linear = attainable(self.B[rows], self.lower, self.upper, lam=lam, f=f)
-        return trim_surfaces(self.trim_moments, self.lower, self.upper, lam=lam, f=f,
-                             start=linear.u).feasible
+        return trim_check(self.B[rows], self.lower, self.upper, lam=lam, f=f,
+                          moments=self.trim_moments).feasible
 
     # ------------------------------------------------------------------ running
     def run(self, scenario) -> FTCOutcome:

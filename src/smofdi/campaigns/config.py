@@ -119,6 +119,19 @@ def _range(value, where):
     return low, high
 
 
+def _flag(table: dict, key: str, where: str, meaning: str, kw: dict,
+          otherwise: str | None = None) -> bool:
+    """``table[key]``, when given, into ``kw`` if it is ``true`` or ``false`` (what each
+    means in the message); whether it was given."""
+    if key not in table:
+        return False
+    if not isinstance(table[key], bool):
+        raise ConfigError(f"{where} {key}: expected true ({meaning}) or false"
+                          + (f" ({otherwise})" if otherwise else ""))
+    kw[key] = table[key]
+    return True
+
+
 def _integer(value, where, minimum=1):
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ConfigError(f"{where}: expected an integer >= {minimum}, got {value!r}")
@@ -145,11 +158,8 @@ def _campaign_table(c: dict, source: str) -> dict:
         kw["maneuver"] = c["maneuver"]
     if "chunk_size" in c:
         kw["chunk_size"] = _integer(c["chunk_size"], "[campaign] chunk_size")
-    if "ftc" in c:
-        if not isinstance(c["ftc"], bool):
-            raise ConfigError("[campaign] ftc: expected true (each faulty run flown with "
-                              "fault-tolerant control too) or false")
-        kw["ftc"] = c["ftc"]
+    _flag(c, "ftc", "[campaign]", "each faulty run flown with fault-tolerant control too",
+          kw)
     return kw
 
 
@@ -172,11 +182,8 @@ def _detector_table(det: dict, source: str) -> dict:
     for key in ("margin", "sigma"):
         if key in det:
             kw[key] = require_number(det[key], f"[detector] {key}", positive=True)
-    if "multiple_faults" in det:
-        if not isinstance(det["multiple_faults"], bool):
-            raise ConfigError("[detector] multiple_faults: expected true (pair observers in "
-                              "the bank, to isolate a second fault) or false")
-        kw["multiple_faults"] = det["multiple_faults"]
+    _flag(det, "multiple_faults", "[detector]",
+          "pair observers in the bank, to isolate a second fault", kw)
     return kw
 
 
@@ -213,11 +220,8 @@ def _faults_table(f: dict, source: str, duration: float) -> dict:
         kw["ploe_effectiveness"] = values
     if "onset" in f:
         kw["onset"] = _numbers(f["onset"], "[faults] onset", nonnegative=True)
-    if "onset_range" in f:
-        if not isinstance(f["onset_range"], bool):
-            raise ConfigError("[faults] onset_range: expected true (onset = [a, b] uniform) or "
-                              "false (onset = a list to choose from)")
-        kw["onset_range"] = f["onset_range"]
+    if _flag(f, "onset_range", "[faults]", "onset = [a, b] uniform", kw,
+             "onset = a list to choose from"):
         if kw["onset_range"]:
             _range(list(kw.get("onset", (5.0,))), "[faults] onset")
     if "fault_duration" in f:
@@ -306,11 +310,8 @@ def _trajectory_table(t: dict, source: str) -> dict:
     for key in ("mach_offset", "altitude_offset"):
         if key in t:
             kw[key] = _range(t[key], f"[trajectory] {key}")
-    if "scheduled" in t:
-        if not isinstance(t["scheduled"], bool):
-            raise ConfigError("[trajectory] scheduled: expected true (trim, LQR and observers "
-                              "scheduled over the envelope grid) or false (the design point's)")
-        kw["scheduled"] = t["scheduled"]
+    _flag(t, "scheduled", "[trajectory]",
+          "trim, LQR and observers scheduled over the envelope grid", kw, "the design point's")
     return kw
 
 

@@ -26,7 +26,7 @@ import numpy as np
 
 __all__ = ["Allocation", "Reconfiguration", "allocate", "attainable", "moment_rows",
            "effectiveness", "reconfigure", "redesigned_gain", "regularisation",
-           "trim_surfaces", "MODES"]
+           "trim_check", "trim_surfaces", "MODES"]
 
 #: how a reconfiguration treats the surfaces it names: ``stuck`` (left out, its position
 #: compensated), ``ploe`` (kept, scaled by lambda_hat), ``bias`` (kept, its offset
@@ -187,6 +187,15 @@ def trim_surfaces(moments, lower, upper, *, lam, f, start, travel: float = TRAVE
                       "scipy.optimize.least_squares")
 
 
+def trim_check(Bv, lower, upper, *, lam, f, moments=None) -> Allocation:
+    """The attainable-moment check: :func:`attainable` on the linear moments ``Bv`` and,
+    with the plant's ``moments``, :func:`trim_surfaces` from that linear solution."""
+    check = attainable(Bv, lower, upper, lam=lam, f=f)
+    if moments is None:
+        return check
+    return trim_surfaces(moments, lower, upper, lam=lam, f=f, start=check.u)
+
+
 @dataclass(frozen=True)
 class Reconfiguration:
     """The fault-tolerant command a flight computer switches to at ``engage`` (s).
@@ -330,10 +339,9 @@ def reconfigure(A, B, K, *, engage: float, actuators, mode: str, lam, f, lower, 
         lower[actuator - 1] = upper[actuator - 1] = value
     rows = list(moment_rows(state_names))
     Bv = B[rows]
-    check = attainable(Bv, lower, upper, lam=lam, f=f)
-    if moments is not None:  # the plant's own moments, from the linear solution
-        check = trim_surfaces(moments, lower, upper, lam=lam, f=f, start=check.u)
-        # and their effectiveness where the surfaces now sit: the allocation and the gain
+    check = trim_check(Bv, lower, upper, lam=lam, f=f, moments=moments)
+    if moments is not None:
+        # the moments' effectiveness where the surfaces now sit: the allocation and the gain
         # work about the new trim
         B = B.copy()
         B[rows] = Bv = effectiveness(moments, lam * check.u + f)
