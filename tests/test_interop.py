@@ -87,3 +87,33 @@ def test_simulate_linear_takes_a_statespace():
     np.testing.assert_array_equal(a.t, b.t)
     np.testing.assert_array_equal(a.x, b.x)
     np.testing.assert_array_equal(a.fault_estimate, b.fault_estimate)
+
+
+def test_the_observer_block_equals_simulate_linear():
+    """``SMODesign.to_iosys()`` interconnected with the plant as a python-control system and
+    run by ``input_output_response`` (Radau, tight tolerance) gives the estimate and the
+    injection of :func:`simulate_linear` (RK4 at the step rule), on the unknown-input
+    example of the SMO tests with a slowly varying fault."""
+    design = design_smo(CP_A, CP_E, CP_C, rho=0.5, sigma=1e-2)
+    observer = design.to_iosys()
+    assert observer.ninputs == 3 and observer.noutputs == 3 + 2 + 1
+
+    def g(t):
+        return [0.05 * np.sin(0.5 * t)]
+
+    run = simulate_linear(CP_A, CP_E, CP_C, design, t_final=8.0, x0=[0.2, -0.1, 0.1], fault=g,
+                          xhat0=[0.0, 0.0, 0.0])
+    plant = control.ss(CP_A, CP_E, CP_C, 0, inputs=["g"], outputs=["y[0]", "y[1]"],
+                       name="plant")
+    loop = control.interconnect([plant, observer], inputs=["g", "u[0]"],
+                                outputs=[f"xhat[{j}]" for j in range(3)] + ["nu[0]", "nu[1]",
+                                                                            "residual"])
+    t = run.t
+    drive = np.vstack([0.05 * np.sin(0.5 * t), np.zeros_like(t)])
+    response = control.input_output_response(
+        loop, t, drive, X0=[0.2, -0.1, 0.1, 0.0, 0.0, 0.0],
+        solve_ivp_method="Radau", solve_ivp_kwargs={"rtol": 1e-9, "atol": 1e-12})
+    out = np.asarray(response.outputs)
+    np.testing.assert_allclose(out[:3].T, run.xhat, atol=2e-5)
+    np.testing.assert_allclose(out[3:5].T, run.nu, atol=2e-3 * design.rho)
+    np.testing.assert_allclose(out[5], np.linalg.norm(run.e_y, axis=1), atol=2e-5)

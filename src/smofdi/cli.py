@@ -138,15 +138,20 @@ def _linearize(args: argparse.Namespace) -> int:
     return 0
 
 
-def _vector(size: int):
+def _vector(size: int | None):
+    """Comma-separated finite numbers: ``size`` of them, or any count (``None``; the plant
+    checks it)."""
+    count = "" if size is None else f"{size} "
+
     def parse(text: str) -> tuple[float, ...]:
         try:
             values = tuple(float(v) for v in text.replace(" ", "").split(","))
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {size} comma-separated numbers, got "
+            raise argparse.ArgumentTypeError(f"expected {count}comma-separated numbers, got "
                                              f"{text!r}") from None
-        if len(values) != size or not all(math.isfinite(v) for v in values):
-            raise argparse.ArgumentTypeError(f"expected {size} finite comma-separated numbers, "
+        if (size is not None and len(values) != size) or \
+                not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"expected {count}finite comma-separated numbers, "
                                              f"got {text!r}")
         return values
 
@@ -163,12 +168,18 @@ def _trajectory(text: str):
 
 
 def _fault(text: str):
+    """A fault spec, checked; an actuator given by name is resolved against the plant's
+    inputs later (:func:`_scenario_from_args`), so the spec stays text."""
     from .faults import parse_fault
 
+    parts = text.split(":")
+    named = len(parts) > 1 and not parts[1].strip().lstrip("+-").isdigit()
     try:
-        return parse_fault(text)
+        fault = parse_fault(":".join([parts[0], "1", *parts[2:]]) if named else text)
     except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        raise argparse.ArgumentTypeError(str(exc).replace("'1'", repr(parts[1])) if named
+                                         else str(exc)) from None
+    return text if named else fault
 
 
 SIMULATE_HELP = """\
@@ -466,8 +477,9 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
                        help="a fault, KIND:ACTUATOR:VALUE:START:END (repeatable)")
     group.add_argument("--absolute-stuck", action="store_true",
                        help="stuck VALUEs are absolute surface positions, not deviations")
-    group.add_argument("--x0", type=_vector(6), default=(0.0,) * 6,
-                       help="initial deviation from trim: wx,wy,wz,alpha,beta,gamma_v (rad)")
+    group.add_argument("--x0", type=_vector(None), default=None,
+                       help="initial deviation from trim: wx,wy,wz,alpha,beta,gamma_v (rad); "
+                            "for another --plant one number per state (zero unless given)")
     group.add_argument("--no-uncertainty", action="store_true",
                        help="drop the paper's eta = 0.01 sin t")
     group.add_argument("--maneuver", default="none", choices=("none", "doublet", "sines"),
@@ -484,6 +496,17 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
                        help="fault-tolerant control: after an isolated fault, re-allocate the "
                             "LQR's moments over the surfaces left (the JSON gains 'ftc'; "
                             "--plot then shows the run with and without it)")
+    group.add_argument("--plant", default="hsv", metavar="SPEC",
+                       help="the vehicle: hsv (the paper's, default), jsbsim:AIRCRAFT (a "
+                            "JSBSim aircraft: f16, 737 or an aircraft file; needs pip install "
+                            "-e '.[jsbsim]') or path/to/file.py:NAME (your own, see "
+                            "docs/plants.md)")
+    group.add_argument("--controller", choices=("lqr", "fcs"), default="lqr",
+                       help="another --plant: smofdi's LQR on its linearisation (default) or "
+                            "the aircraft's own flight control system")
+    group.add_argument("--turbulence", type=_integer(0), default=0, metavar="SEVERITY",
+                       help="JSBSim's Milspec turbulence severity (0 none, 3 light, 4 moderate, "
+                            "6 severe)")
     group.add_argument("--calibration-runs", type=_integer(1), default=40,
                        help="fault-free runs that calibrate the detection threshold (40)")
     group.add_argument("--multiple-faults", action="store_true",
@@ -495,13 +518,14 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
     sensors = parser.add_argument_group(
         "sensors (any of these samples the outputs at a frame rate; default: the paper's "
         "ideal continuous measurement)")
-    sensors.add_argument("--noise", type=_vector(4), default=None, metavar="S1,S2,S3,S4",
-                         help="white noise std per sample: wx,wy,wz [rad/s], alpha [rad]")
+    sensors.add_argument("--noise", type=_vector(None), default=None, metavar="S1,S2,S3,S4",
+                         help="white noise std per sample: wx,wy,wz [rad/s], alpha [rad] "
+                              "(another --plant: one per output, or one for all)")
     sensors.add_argument("--frame-rate", type=_positive_float, default=None, metavar="HZ",
                          help="flight computer frame rate, 20-1000 Hz (100)")
-    sensors.add_argument("--sensor-bias", type=_vector(4), default=None, metavar="B1,B2,B3,B4",
+    sensors.add_argument("--sensor-bias", type=_vector(None), default=None, metavar="B1,B2,B3,B4",
                          help="constant bias per output")
-    sensors.add_argument("--quantization", type=_vector(4), default=None, metavar="Q1,Q2,Q3,Q4",
+    sensors.add_argument("--quantization", type=_vector(None), default=None, metavar="Q1,Q2,Q3,Q4",
                          help="quantisation step per output")
     sensors.add_argument("--delay", type=_integer(0), default=None, metavar="FRAMES",
                          help="transport delay in frames (0)")
@@ -527,25 +551,45 @@ def _streams(seed: int) -> tuple[np.random.Generator, int]:
     return np.random.default_rng(calibration), int(run.generate_state(1)[0])
 
 
-def _scenario_from_args(args: argparse.Namespace):
+def _scenario_from_args(args: argparse.Namespace, loop=None):
+    """The run's scenario; ``loop`` the closed loop of a stepped plant (``--plant``),
+    ``None`` for the HSV."""
     from dataclasses import replace
 
-    from .faults import Stuck
+    from .faults import Stuck, parse_fault
     from .simulation import Scenario, Uncertainty
 
+    plant = loop.model if loop is not None else None
+    inputs = plant.input_names if plant is not None else None
+    faults = tuple(parse_fault(f, inputs) if isinstance(f, str) else f for f in args.fault)
+    n = len(plant.state_names) if plant is not None else 6
+    if args.x0 is not None and len(args.x0) != n:
+        raise ValueError(f"--x0 needs {n} numbers, one per state "
+                         f"({', '.join(plant.state_names) if plant else 'wx,wy,wz,alpha,beta,gamma_v'})"
+                         f", got {len(args.x0)}")
+    if plant is None:
+        for option, value in (("--noise", args.noise), ("--sensor-bias", args.sensor_bias),
+                              ("--quantization", args.quantization)):
+            if value is not None and len(value) != 4:
+                raise ValueError(f"{option} needs 4 numbers (wx,wy,wz [rad/s], alpha [rad]), "
+                                 f"got {len(value)}")
     faults = tuple(replace(f, absolute=True) if args.absolute_stuck and isinstance(f, Stuck)
-                   else f for f in args.fault)
+                   else f for f in faults)
     for fault in faults:
         if fault.start >= args.duration:
             raise ValueError(f"fault on actuator {fault.actuator} starts at {fault.start} s, "
                              f"after the end of the run ({args.duration} s)")
-    uncertainty = Uncertainty.none() if args.no_uncertainty else Uncertainty()
+    if plant is not None:  # its own disturbances (JSBSim: turbulence)
+        uncertainty = Uncertainty.none(loop.linear.D.shape[1])
+    else:
+        uncertainty = Uncertainty.none() if args.no_uncertainty else Uncertainty()
     sensors = sensors_from_args(args)
-    if args.scheduled and sensors is None:
+    if (args.scheduled or plant is not None) and sensors is None:
         from .simulation import Sensors
 
-        sensors = Sensors(frame_rate=100.0)  # a scheduled flight computer runs by frames
-    return Scenario(duration=args.duration, dt=args.dt, faults=faults, initial_state=args.x0,
+        sensors = Sensors(frame_rate=100.0)  # a flight computer that runs by frames
+    x0 = args.x0 if args.x0 is not None else (0.0,) * n
+    return Scenario(duration=args.duration, dt=args.dt, faults=faults, initial_state=x0,
                     uncertainty=uncertainty, maneuver=args.maneuver, method=args.method,
                     output_dt=args.output_dt, sensors=sensors,
                     seed=_streams(args.seed)[1], trajectory=args.trajectory)
@@ -558,6 +602,11 @@ def _simulate(args: argparse.Namespace) -> int:
 
     if args.plot:
         output_file(args.plot)
+    if args.plant != "hsv":
+        return _simulate_plant(args)
+    if args.controller != "lqr" or args.turbulence:
+        raise ValueError("--controller fcs and --turbulence are options of a JSBSim --plant; "
+                         "the HSV flies with smofdi's LQR and the paper's uncertainty")
     scenario = _scenario_from_args(args)
     if args.ftc and (args.scheduled or scenario.trajectory is not None):
         raise ValueError("--ftc reconfigures a loop designed at one flight condition: leave "
@@ -639,6 +688,80 @@ def _simulate(args: argparse.Namespace) -> int:
             if rc is not None else f"\nFTC not engaged: {outcome.reason}")
     text = (f"status {result.status.value} at t = {result.t[-1]:.3f} s {result.message}\n"
             f"{detection}\n" + _table("", rows))
+    _emit(args, payload, text)
+    return 0
+
+
+def _simulate_plant(args: argparse.Namespace) -> int:
+    """``simulate`` on a stepped plant (``--plant``): its trim and linearisation, the scheme
+    designed for the frame rate, calibrated on fault-free flights with the same sensors."""
+    from .closed_loop import plant_loop
+    from .detection.calibration import calibrated_scheme
+
+    for option in ("trajectory", "scheduled", "ftc", "multiple_faults"):
+        if getattr(args, option):
+            raise ValueError(f"--{option.replace('_', '-')} is the HSV's; leave it out with "
+                             f"--plant {args.plant}")
+    if args.method != "rk4" or args.output_dt is not None:
+        raise ValueError("a stepped plant advances by its own steps: leave out --method and "
+                         "--output-dt")
+    loop = plant_loop(args.plant, args.controller, args.turbulence)
+    plant = loop.model
+    scenario = _scenario_from_args(args, loop)
+    scheme, simulator = calibrated_scheme(loop, runs=args.calibration_runs,
+                                          rng=_streams(args.seed)[0], maneuver=args.maneuver,
+                                          duration=args.duration,
+                                          uncertainty=scenario.uncertainty,
+                                          sensors=scenario.sensors, spread=loop.spread)
+    result = simulator.run(scenario)
+    diagnosis = scheme.diagnose(result)
+    payload = diagnosis.to_dict(scenario.faults)
+    names = plant.input_names
+
+    def named(value):
+        if isinstance(value, (list, tuple)):
+            return [named(v) for v in value]
+        return names[value - 1] if isinstance(value, int) and 1 <= value <= len(names) else value
+
+    for key in ("isolated_actuator", "isolated_actuators"):
+        if payload.get(key) is not None:
+            payload[key] = named(payload[key])
+    isolation = payload.get("isolation") or {}
+    for key in ("actuator", "candidates"):
+        if isolation.get(key) is not None:
+            isolation[key] = named(isolation[key])
+    for key in ("residuals",):
+        if isinstance(isolation.get(key), dict):
+            isolation[key] = {named(int(k)): v for k, v in isolation[key].items()}
+    if isinstance(payload.get("estimates"), dict):
+        payload["estimates"] = {named(int(k)): v for k, v in payload["estimates"].items()}
+    payload = {
+        "plant": plant.name, "controller": plant.controller,
+        "state_names": list(plant.state_names), "input_names": list(names),
+        "trim": {"x": loop.trim.x.tolist(), "u": loop.trim.u.tolist(),
+                 "residual": loop.trim.residual},
+        "status": result.status.value, "message": result.message,
+        "t_final": float(result.t[-1]),
+        "x_final_deviation": result.x_deviation[-1].tolist(),
+        "u_final": result.u[-1].tolist(),
+        "faults": [f"{f.kind}:{names[f.actuator - 1]}:{f.start}:{f.end}"
+                   for f in scenario.faults],
+        "maneuver": args.maneuver,
+        "threshold": {"level": scheme.threshold.level, "reference": scheme.threshold.reference},
+        "frame_rate": scenario.sensors.frame_rate,
+        "noise_std": list(scenario.sensors.noise_std) if scenario.sensors.noise_std else None,
+        "turbulence": args.turbulence,
+        **payload,
+    }
+    if args.plot:
+        _plot_run(result, args.plot, diagnosis)
+    rows = [["state", "final deviation"]] + [
+        [n, f"{v:.4g}"] for n, v in zip(plant.state_names, result.x_deviation[-1], strict=True)]
+    detection = (f"alarm at t = {diagnosis.detection_time:.4f} s, isolated actuator "
+                 f"{payload['isolated_actuator']}, kind {payload['fault_kind']}"
+                 if diagnosis.detected else "no alarm")
+    text = (f"{plant.name} ({plant.controller}): status {result.status.value} at t = "
+            f"{result.t[-1]:.3f} s {result.message}\n{detection}\n" + _table("", rows))
     _emit(args, payload, text)
     return 0
 

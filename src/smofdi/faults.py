@@ -241,12 +241,14 @@ def _finite(name: str, value: float) -> None:
         raise ValueError(f"{name} must be a finite number, got {value!r}")
 
 
-def parse_fault(spec: str) -> Fault:
+def parse_fault(spec: str, input_names: tuple[str, ...] | None = None) -> Fault:
     """Parse ``KIND:ACTUATOR:VALUE:START:END`` (e.g. ``stuck:3:0.006:5:10``, ``ploe:2:0.2:5:inf``).
 
-    ``VALUE`` is the stuck deviation [rad] for ``stuck``, the remaining effectiveness lambda for
-    ``ploe``, the offset for ``bias``, the rate [rad/s] for ``drift``, the direction (+1/-1) for
-    ``hardover`` and the amplitude for ``oscillatory`` (1 Hz; append ``:FREQ`` to change it).
+    ``ACTUATOR`` is the 1-based input number, or with ``input_names`` (the plant's) an input's
+    name (``stuck:elevator:0.035:10:inf``). ``VALUE`` is the stuck deviation [rad] for
+    ``stuck``, the remaining effectiveness lambda for ``ploe``, the offset for ``bias``, the
+    rate [rad/s] for ``drift``, the direction (+1/-1) for ``hardover`` and the amplitude for
+    ``oscillatory`` (1 Hz; append ``:FREQ`` to change it).
     """
     parts = spec.split(":")
     if len(parts) not in (5, 6):
@@ -256,6 +258,11 @@ def parse_fault(spec: str) -> Fault:
     kind = parts[0].lower()
     if kind not in FAULT_KINDS:
         raise ValueError(f"unknown fault kind {parts[0]!r} in {spec!r}; kinds: {sorted(FAULT_KINDS)}")
+    if input_names is not None and parts[1] in input_names:
+        parts[1] = str(input_names.index(parts[1]) + 1)
+    elif input_names is not None and not parts[1].strip().lstrip("+-").isdigit():
+        raise ValueError(f"fault spec {spec!r}: the plant has no input {parts[1]!r}; its inputs "
+                         f"are {', '.join(input_names)} (or their numbers 1-{len(input_names)})")
     try:
         actuator = int(parts[1])
         value = float(parts[2])

@@ -165,6 +165,14 @@ class SMODesign:
             Hy=np.zeros((n, p)), C=self.C, P2=self.P2_unit, rho=self.rho, sigma=self.sigma,
             W=self.W, name=self.name)
 
+    def to_iosys(self, state_names=None, input_names=None, output_names=None):
+        """This observer as a python-control ``NonlinearIOSystem`` block: inputs the
+        measurement ``y`` and the command ``u``, outputs ``xhat``, ``nu`` and the residual
+        ``||e_y||`` (see :func:`smofdi.observers.form.observer_iosys`)."""
+        from ..observers.form import observer_iosys
+
+        return observer_iosys(self.observer_form(), state_names, input_names, output_names)
+
     def equivalent_input(self, nu: np.ndarray, e_y: np.ndarray, t: np.ndarray | None = None
                          ) -> np.ndarray:
         """The reconstruction ``g_hat`` (q columns) from the injection and the output error.

@@ -20,7 +20,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["ObserverForm", "Observer", "step_limit"]
+__all__ = ["ObserverForm", "Observer", "step_limit", "observer_iosys"]
 
 
 @dataclass(frozen=True)
@@ -89,3 +89,46 @@ def step_limit(form: ObserverForm) -> float:
     """
     stiffness = form.stiffness()
     return 2.0 / stiffness if stiffness > 0 else np.inf
+
+
+def observer_iosys(form: ObserverForm, state_names=None, input_names=None, output_names=None):
+    """The observer as a ``control.NonlinearIOSystem`` (python-control) block, to
+    ``interconnect`` with a plant and simulate with ``input_output_response``.
+
+    Inputs ``y[0..p-1]`` (the measurement) then ``u[0..m-1]`` (the command), in deviations
+    from the operating point; states ``z``; outputs ``xhat[0..n-1]``, ``nu[0..p-1]`` and
+    ``residual`` = ``||e_y||`` (the output error's norm). The names default to those; give
+    ``state_names``, ``input_names`` (the plant's inputs) and ``output_names`` (the plant's
+    outputs) to name the signals after the plant's.
+    """
+    import control
+
+    n, p = form.Hz.shape[0], form.C.shape[0]
+    m, nz = form.Bu.shape[1], form.nz
+    ys = list(output_names) if output_names is not None else [f"y[{i}]" for i in range(p)]
+    us = list(input_names) if input_names is not None else [f"u[{i}]" for i in range(m)]
+    xs = [f"{s}_hat" for s in state_names] if state_names is not None else \
+        [f"xhat[{j}]" for j in range(n)]
+    F, Bu, Ky, Gn, Hz, Hy, C, P2 = (form.F, form.Bu, form.Ky, form.Gn, form.Hz, form.Hy,
+                                     form.C, form.P2)
+    rho, sigma = form.rho, form.sigma
+
+    def signals(z, y):
+        xhat = Hz @ z + Hy @ y
+        ey = y - C @ xhat
+        w = P2 @ ey
+        nu = rho * w / (np.linalg.norm(w) + sigma) if rho > 0 else np.zeros(p)
+        return xhat, ey, nu
+
+    def updfcn(t, z, v, params):
+        y, u = v[:p], v[p:]
+        _, _, nu = signals(z, y)
+        return F @ z + Bu @ u + Ky @ y + Gn @ nu
+
+    def outfcn(t, z, v, params):
+        xhat, ey, nu = signals(z, v[:p])
+        return np.concatenate([xhat, nu, [np.linalg.norm(ey)]])
+
+    return control.nlsys(updfcn, outfcn, inputs=ys + us, states=[f"z[{q}]" for q in range(nz)],
+                         outputs=xs + [f"nu[{r}]" for r in range(p)] + ["residual"],
+                         name=form.name)

@@ -36,8 +36,8 @@ from .records import sparse_rows
 from .scenario import DOUBLET
 from .tableaus import TABLEAUS
 
-__all__ = ["integrate", "method_record", "METHOD_RECORDS", "STATUS_COMPLETED",
-           "STATUS_DIVERGED", "DERIVATIVE", "BOTH", "SIGNALS"]
+__all__ = ["integrate", "external_frame", "fault_state", "method_record", "METHOD_RECORDS",
+           "STATUS_COMPLETED", "STATUS_DIVERGED", "DERIVATIVE", "BOTH", "SIGNALS"]
 
 STATUS_COMPLETED = 0
 STATUS_DIVERGED = 1
@@ -771,3 +771,21 @@ def _frame(j, t, s, n, plant, loop, scenario, actuators, frames, ws, buffers, ou
         signals.y[r] = frames.y[r]  # the flight computer's measurement
     _record(recorded, t, s, n, signals, out)
     return recorded + 1
+
+
+@numba.njit(cache=True, nogil=True, _nrt=False)
+def external_frame(j, t, s, plant, loop, scenario, actuators, frames, ws, buffers, out, recorded
+                   ):  # pragma: no cover
+    """The flight computer's frame ``j`` at time ``t`` for a plant stepped outside this
+    loop (:mod:`smofdi.simulation.external`): the same sensors, discrete-time observers,
+    command and recorded sample as :func:`integrate`'s sampled-data loop, for the plant state
+    ``s`` given; returns the new count of recorded samples (the command is ``frames.hold``)."""
+    return _frame(j, t, s, s.shape[0], plant, loop, scenario, actuators, frames, ws, buffers,
+                  out, recorded)
+
+
+@numba.njit(cache=True, nogil=True, _nrt=False)
+def fault_state(tm, t, faults, u_op, position, lam, f):  # pragma: no cover
+    """``lambda`` and ``f`` of eq. (5) at ``t`` (windows decided at ``tm``), for a plant
+    stepped outside this loop."""
+    fault_effect(tm, t, faults, u_op, position, lam, f)

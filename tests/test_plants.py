@@ -1,0 +1,229 @@
+"""Plants other than the HSV: the stepped-plant loop, a user's plant module, JSBSim aircraft.
+
+The stepped-plant loop (:class:`smofdi.simulation.external.ExternalLoop`) is checked against
+the compiled sampled-data loop on a linear plant (the same flight computer, the plant
+integrated outside), a user's module against closed forms and a tight-tolerance reference,
+and JSBSim's aircraft (skipped without the ``jsbsim`` extra) against JSBSim's own
+``FGLinearization`` and its surfaces.
+"""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from smofdi.closed_loop import external_closed_loop, plant_loop
+from smofdi.detection.calibration import calibrated_scheme
+from smofdi.errors import ConfigError
+from smofdi.faults import PLOE, Bias, Stuck, parse_fault
+from smofdi.models.jsbsim_plant import available
+from smofdi.models.plant import ContinuousPlant, load_plant
+from smofdi.simulation import Scenario, Sensors, Uncertainty
+from smofdi.simulation.linear import LinearLoop
+
+ROOT = Path(__file__).resolve().parents[1]
+PITCH = f"{ROOT / 'docs' / 'plants' / 'pitch_plant.py'}:PitchPlant"
+needs_jsbsim = pytest.mark.skipif(not available(), reason="jsbsim not installed "
+                                  "(pip install -e '.[jsbsim]')")
+
+
+class LinearModelPlant:
+    """A linear plant written as a user would: xdot = A (x - x0) + B (u - u0)."""
+
+    state_names = ("x1", "x2", "x3", "x4")
+    input_names = ("u1", "u2")
+    limits = (0.5, 0.5)
+    A = np.array([[-0.5, 1.0, 0.0, 0.0], [-2.0, -0.8, 0.3, 0.0], [0.0, 0.0, -1.0, 1.0],
+                  [0.1, 0.0, -3.0, -0.6]])
+    B = np.array([[0.0, 0.1], [1.5, 0.0], [0.0, 0.2], [0.3, 2.0]])
+    x0 = np.array([0.1, 0.0, -0.2, 0.0])
+    u0 = -np.linalg.solve(B.T @ B, B.T @ A @ np.zeros(4))  # zero: x0 is the equilibrium
+
+    def dynamics(self, t, x, u):
+        return self.A @ (np.asarray(x) - self.x0) + self.B @ (np.asarray(u) - self.u0)
+
+    def trim(self):
+        return self.x0.copy(), self.u0.copy()
+
+
+def test_stepped_loop_equals_the_compiled_sampled_data_loop_on_a_linear_plant():
+    """The same flight computer, the plant stepped in Python by RK4 or integrated by the
+    compiled loop's RK4 on the same steps: equal to rounding, with a stuck and a PLOE fault,
+    noise and an observer."""
+    plant = ContinuousPlant(LinearModelPlant(), dt=0.0025)
+    loop = external_closed_loop(plant)
+    sensors = Sensors(noise_std=(1e-3, 2e-4, 1e-3, 2e-4), frame_rate=100.0)
+    from smofdi.detection.scheme import build_scheme
+
+    scheme = build_scheme(loop.linear, sensors=sensors, position_limit=0.5)
+    external = loop.simulator(observers=scheme.observers())
+    lin = loop.linear
+    compiled = LinearLoop(lin.A, lin.B, lin.C, lin.D, loop.lqr.K, observers=scheme.observers(),
+                          position_limit=0.5)
+    scenario = Scenario(duration=4.0, dt=0.0025, initial_state=(0.01, -0.02, 0.01, 0.0),
+                        faults=(Stuck(1, 1.0, math.inf, value=0.05), PLOE(2, 2.0, 3.0,
+                                                                          effectiveness=0.3)),
+                        uncertainty=Uncertainty.none(lin.D.shape[1]), sensors=sensors, seed=3)
+    a, b = external.run(scenario), compiled.run(scenario)
+    assert a.status.value == b.status.value == "completed"
+    np.testing.assert_allclose(a.t, b.t, atol=1e-12)
+    np.testing.assert_allclose(a.x - lin.x_trim, b.x, atol=1e-10)
+    np.testing.assert_allclose(a.u, b.u, atol=1e-10)  # the surfaces the plant applied
+    for name in a.observers:
+        np.testing.assert_allclose(a.observers[name].nu, b.observers[name].nu, atol=1e-8)
+    # the stuck surface held its trim + 0.05 from 1 s on, the PLOE scaled the command
+    after = a.t > 1.0 + 0.011
+    np.testing.assert_allclose(a.u[after, 0], 0.05, atol=1e-12)
+    inside = (a.t > 2.011) & (a.t < 3.0)
+    np.testing.assert_allclose(a.u[inside, 1], 0.3 * a.u_c[inside, 1], atol=1e-12)
+
+
+def test_a_user_module_is_trimmed_linearised_and_simulated():
+    plant = load_plant(PITCH)
+    point = plant.trim()
+    assert point.residual < 1e-12
+    linear = plant.linearize(point)
+    m = plant.model  # the closed-form Jacobian of the module's equations
+    alpha, theta = point.x[0], point.x[2]
+    g_v = m.g * math.sin(theta - alpha) / m.V
+    A = np.array([[-m.L_a * math.cos(2 * alpha) + g_v, 1.0, -g_v],
+                  [m.M_a * math.cos(alpha), m.M_q, 0.0], [0.0, 1.0, 0.0]])
+    B = np.array([[-m.L_e, -m.L_c], [m.M_e, m.M_c], [0.0, 0.0]])
+    np.testing.assert_allclose(linear.A, A, atol=1e-8)
+    np.testing.assert_allclose(linear.B, B, atol=1e-8)
+    # fault-free from a deviation: the RK4 stepping against Radau at rtol 1e-11
+    loop = external_closed_loop(plant)
+    x0 = np.array([0.02, -0.01, 0.01])
+    result = loop.simulator().run(Scenario(duration=5.0, dt=0.005, initial_state=tuple(x0),
+                                           uncertainty=Uncertainty.none(0),
+                                           sensors=Sensors(frame_rate=200.0)))
+    K, xt, ut = loop.lqr.K, point.x, point.u
+    frames = result.t  # the command is held over each 5 ms frame: integrate frame by frame
+    x, states = xt + x0, [xt + x0]
+    for a, b in zip(frames[:-1], frames[1:], strict=True):
+        u = np.clip(ut - K @ (x - xt), -plant.limits, plant.limits)
+        x = solve_ivp(lambda t, s, u=u: m.dynamics(t, s, u), (a, b), x, method="Radau",
+                      rtol=1e-11, atol=1e-13).y[:, -1]
+        states.append(x)
+    np.testing.assert_allclose(result.x, np.array(states), atol=1e-8)
+
+
+def test_user_plant_faults_are_detected_and_isolated_by_name():
+    loop = plant_loop(PITCH)
+    sensors = Sensors(noise_std=(1e-3, 2e-4, 1e-3), frame_rate=100.0)
+    scheme, simulator = calibrated_scheme(loop, runs=8, rng=np.random.default_rng(4),
+                                          duration=8.0, uncertainty=Uncertainty.none(0),
+                                          sensors=sensors, spread=loop.spread)
+    for spec, actuator in (("stuck:elevator:0.02:4:inf", 1), ("stuck:canard:-0.02:4:inf", 2)):
+        fault = parse_fault(spec, loop.model.input_names)
+        assert fault.actuator == actuator
+        result = simulator.run(Scenario(duration=8.0, dt=0.01, faults=(fault,), seed=11,
+                                        uncertainty=Uncertainty.none(0), sensors=sensors))
+        diagnosis = scheme.diagnose(result)
+        assert diagnosis.detected and 4.0 <= diagnosis.detection_time <= 4.3, spec
+        assert diagnosis.isolated_actuators == (actuator,), spec
+    clean = simulator.run(Scenario(duration=8.0, dt=0.01, seed=12, sensors=sensors,
+                                   uncertainty=Uncertainty.none(0),
+                                   initial_state=(0.005, 0.005, -0.005)))
+    assert not scheme.diagnose(clean).detected
+
+
+def test_fault_names_and_bad_plants_are_refused_clearly():
+    with pytest.raises(ValueError, match="no input 'aileron'; its inputs are elevator, canard"):
+        parse_fault("stuck:aileron:0.1:1:2", ("elevator", "canard"))
+    with pytest.raises(ConfigError, match="give hsv, jsbsim:AIRCRAFT"):
+        load_plant("nothing")
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_plant("missing.py:Plant")
+    with pytest.raises(ConfigError, match="has no 'Nope'"):
+        load_plant(f"{ROOT / 'docs' / 'plants' / 'pitch_plant.py'}:Nope")
+
+    class NoTrim:
+        state_names, input_names = ("a",), ("u",)
+
+        def dynamics(self, t, x, u):
+            return x
+
+    with pytest.raises(ConfigError, match="has no 'trim'"):
+        ContinuousPlant(NoTrim())
+
+
+def test_cli_simulates_a_user_plant_and_names_the_actuator():
+    done = subprocess.run([sys.executable, "-m", "smofdi.cli", "simulate", "--plant", PITCH,
+                           "--fault", "stuck:canard:0.02:3:inf", "--duration", "6",
+                           "--calibration-runs", "6", "--noise", "1e-3,2e-4,1e-3", "--json"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    payload = json.loads(done.stdout)
+    assert payload["isolated_actuator"] == "canard"
+    assert payload["faults"] == ["stuck:canard:3.0:inf"]
+    assert payload["state_names"] == ["alpha", "q", "theta"]
+    refused = subprocess.run([sys.executable, "-m", "smofdi.cli", "simulate", "--plant", PITCH,
+                              "--x0", "0.1,0.2"], capture_output=True, text=True)
+    assert refused.returncode == 2 and "--x0 needs 3 numbers" in refused.stderr
+
+
+# ---------------------------------------------------------------- JSBSim
+@pytest.fixture(scope="module")
+def f16():
+    from smofdi.models.jsbsim_plant import JSBSimPlant, load_aircraft
+
+    return JSBSimPlant(load_aircraft("f16"))
+
+
+@needs_jsbsim
+def test_f16_trims_and_its_linearisation_matches_fglinearization(f16):
+    point = f16.trim()
+    assert point.residual < 1e-3
+    assert abs(point.x[1] - math.radians(0.4367)) < 1e-4  # JSBSim's own trim alpha
+    linear = f16.linearize(point)
+    A, B = f16.fglinearization()
+    np.testing.assert_allclose(linear.A, A, atol=1e-3 * np.abs(A).max())
+    np.testing.assert_allclose(linear.B, B, atol=1e-4 * np.abs(B).max())
+    # and the elevator's pitching effect: a step of the surface, q' from JSBSim itself
+    u = point.u.copy()
+    u[1] += 0.01
+    qdot = f16.derivative(point.x, u)[3] - f16.derivative(point.x, point.u)[3]
+    assert qdot / 0.01 == pytest.approx(linear.B[3, 1], rel=1e-3)
+
+
+@needs_jsbsim
+def test_a_stuck_surface_holds_under_the_aircraft_fcs():
+    from smofdi.models.jsbsim_plant import JSBSimPlant, load_aircraft
+
+    plant = JSBSimPlant(load_aircraft("f16"), controller="fcs")
+    point = plant.trim()
+    plant.start(np.zeros(8))
+    held = point.u[1] - 0.05
+    commanded = []
+    for _ in range(240):  # 2 s at 120 Hz
+        plant.fault(np.array([1.0, 0.0, 1.0]), np.array([0.0, held, 0.0]))
+        plant.step()
+        commanded.append(plant.healthy()[1])
+        assert plant.positions()[1] == pytest.approx(held, abs=1e-12)
+    # the FCS fights the nose-down moment with ever more elevator, which never moves
+    assert max(commanded) - point.u[1] > 0.05
+
+
+@needs_jsbsim
+def test_a_stuck_elevator_on_the_f16_is_detected_and_isolated():
+    loop = plant_loop("jsbsim:f16")
+    sensors = Sensors(noise_std=loop.model.noise_std, frame_rate=100.0)
+    scheme, simulator = calibrated_scheme(loop, runs=6, rng=np.random.default_rng(2),
+                                          duration=8.0, uncertainty=Uncertainty.none(2),
+                                          sensors=sensors, spread=loop.spread)
+    for fault in (Stuck(2, 4.0, math.inf, value=math.radians(2.0)),
+                  Bias(3, 4.0, math.inf, value=math.radians(2.0))):
+        result = simulator.run(Scenario(duration=8.0, dt=0.01, faults=(fault,), seed=5,
+                                        uncertainty=Uncertainty.none(2), sensors=sensors))
+        diagnosis = scheme.diagnose(result)
+        assert diagnosis.detected and diagnosis.detection_time - 4.0 <= 0.5, fault
+        assert diagnosis.isolated_actuators == (fault.actuator,), fault
+    clean = simulator.run(Scenario(duration=8.0, dt=0.01, seed=6, sensors=sensors,
+                                   uncertainty=Uncertainty.none(2)))
+    assert clean.status.value == "completed" and not scheme.diagnose(clean).detected
