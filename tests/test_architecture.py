@@ -22,7 +22,7 @@ STAGES = [
     {"schedule"},
     {"ftc"},
     {"campaigns"},
-    {"envelope"},
+    {"envelope", "aircraft"},
     {"paper"},
     {"cli", "__main__"},
 ]

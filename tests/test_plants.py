@@ -153,12 +153,14 @@ def test_fault_names_and_bad_plants_are_refused_clearly():
         ContinuousPlant(NoTrim())
 
 
-def test_cli_simulates_a_user_plant_and_names_the_actuator():
+def test_cli_simulates_a_user_plant_and_names_the_actuator(tmp_path):
+    figure = tmp_path / "run.png"
     done = subprocess.run([sys.executable, "-m", "smofdi.cli", "simulate", "--plant", PITCH,
                            "--fault", "stuck:canard:0.02:3:inf", "--duration", "6",
-                           "--calibration-runs", "6", "--noise", "1e-3,2e-4,1e-3", "--json"],
-                          capture_output=True, text=True)
+                           "--calibration-runs", "6", "--noise", "1e-3,2e-4,1e-3", "--json",
+                           "--plot", str(figure)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
+    assert figure.read_bytes()[:4] == b"\x89PNG"
     payload = json.loads(done.stdout)
     assert payload["isolated_actuator"] == "canard"
     assert payload["faults"] == ["stuck:canard:3.0:inf"]
@@ -215,15 +217,61 @@ def test_a_stuck_elevator_on_the_f16_is_detected_and_isolated():
     loop = plant_loop("jsbsim:f16")
     sensors = Sensors(noise_std=loop.model.noise_std, frame_rate=100.0)
     scheme, simulator = calibrated_scheme(loop, runs=6, rng=np.random.default_rng(2),
-                                          duration=8.0, uncertainty=Uncertainty.none(2),
+                                          duration=8.0, uncertainty=Uncertainty.none(3),
                                           sensors=sensors, spread=loop.spread)
     for fault in (Stuck(2, 4.0, math.inf, value=math.radians(2.0)),
                   Bias(3, 4.0, math.inf, value=math.radians(2.0))):
         result = simulator.run(Scenario(duration=8.0, dt=0.01, faults=(fault,), seed=5,
-                                        uncertainty=Uncertainty.none(2), sensors=sensors))
+                                        uncertainty=Uncertainty.none(3), sensors=sensors))
         diagnosis = scheme.diagnose(result)
         assert diagnosis.detected and diagnosis.detection_time - 4.0 <= 0.5, fault
         assert diagnosis.isolated_actuators == (fault.actuator,), fault
     clean = simulator.run(Scenario(duration=8.0, dt=0.01, seed=6, sensors=sensors,
-                                   uncertainty=Uncertainty.none(2)))
+                                   uncertainty=Uncertainty.none(3)))
     assert clean.status.value == "completed" and not scheme.diagnose(clean).detected
+
+
+@needs_jsbsim
+def test_aircraft_command_writes_its_tables_and_figure(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "smofdi.cli", "aircraft", "--out",
+                           str(tmp_path), "--aircraft", "f16", "--fault-free-runs", "2",
+                           "--calibration-runs", "4", "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    report = json.loads((tmp_path / "aircraft.json").read_text())["aircraft"][0]
+    assert report["aircraft"] == "f16" and len(report["cases"]) == 12
+    stuck = [c for c in report["cases"] if c["fault"].startswith("stuck")]
+    assert all(c["detected"] and c["correct"] and c["delay_s"] < 0.5 for c in stuck), stuck
+    markdown = (tmp_path / "aircraft.md").read_text()
+    assert "| elevator | stuck +2 deg | none |" in markdown and "nan" not in markdown.lower()
+    assert (tmp_path / "f16_stuck_elevator.png").read_bytes()[:4] == b"\x89PNG"
+    again = subprocess.run([sys.executable, "-m", "smofdi.cli", "aircraft", "--out",
+                            str(tmp_path / "aircraft.md")], capture_output=True, text=True)
+    assert again.returncode == 2 and "is a file" in again.stderr
+
+
+def test_the_hsv_through_the_plant_interface_flies_as_in_the_compiled_loop():
+    """The paper's HSV as a stepped plant (its ``dynamics`` stepped by RK4 outside the
+    compiled loop) with the same gain and observers as the compiled sampled-data loop:
+    the same flight, injections and diagnosis."""
+    from smofdi.closed_loop import closed_loop
+    from smofdi.simulation.external import ExternalLoop
+
+    loop = closed_loop()
+    sensors = Sensors(noise_std=(2e-4, 2e-4, 2e-4, 1e-3), frame_rate=100.0)
+    scheme, compiled = calibrated_scheme(loop, runs=4, rng=np.random.default_rng(5),
+                                         duration=6.0, uncertainty=Uncertainty.none(1),
+                                         sensors=sensors)
+    external = ExternalLoop(ContinuousPlant(loop.model, dt=0.005), loop.linear, loop.lqr.K,
+                            observers=scheme.observers(), limits=compiled.limits,
+                            bound=compiled.bound)
+    scenario = Scenario(duration=6.0, dt=0.005, faults=(Stuck(3, 3.0, math.inf, value=0.006),),
+                        initial_state=(0.01, -0.01, 0.01, 0.005, 0.0, 0.0),
+                        uncertainty=Uncertainty.none(1), sensors=sensors, seed=8)
+    a, b = external.run(scenario), compiled.run(scenario)
+    np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-11)
+    for name in b.observers:
+        np.testing.assert_allclose(a.observers[name].nu, b.observers[name].nu, atol=1e-8)
+    da, db = scheme.diagnose(a), scheme.diagnose(b)
+    assert da.detected and da.detection_time == db.detection_time
+    assert da.isolated_actuators == db.isolated_actuators == (3,)

@@ -276,6 +276,26 @@ def build_parser() -> argparse.ArgumentParser:
     envelope_parser.add_argument("--seed", type=_seed, default=DEFAULT_SEED,
                                  help=f"seed of every draw ({DEFAULT_SEED})")
     _add_output_options(envelope_parser, quiet=True)
+    aircraft_parser = sub.add_parser(
+        "aircraft", help="fault detection on JSBSim aircraft: the shipped cases",
+        description="Trim, linearise and fly JSBSim's F-16 and 737 (pip install -e "
+                    "'.[jsbsim]'): false alarms on fault-free flights, stuck, bias and PLOE "
+                    "faults on each surface; writes aircraft.json, aircraft.md and figures "
+                    "into OUT.")
+    aircraft_parser.add_argument("--out", required=True, help="output folder")
+    aircraft_parser.add_argument("--force", action="store_true",
+                                 help="write into a non-empty folder that holds no aircraft "
+                                      "output")
+    aircraft_parser.add_argument("--aircraft", nargs="+", default=["f16", "737"],
+                                 choices=("f16", "737"), help="which aircraft (both)")
+    aircraft_parser.add_argument("--turbulence", type=_integer(0), default=0,
+                                 help="JSBSim's Milspec severity (0 none, 3 light)")
+    aircraft_parser.add_argument("--fault-free-runs", type=_integer(1), default=50,
+                                 help="fault-free flights that count false alarms (50)")
+    aircraft_parser.add_argument("--calibration-runs", type=_integer(2), default=20,
+                                 help="fault-free flights that calibrate the threshold (20)")
+    aircraft_parser.add_argument("--seed", type=_seed, default=DEFAULT_SEED)
+    _add_output_options(aircraft_parser)
     design_parser = sub.add_parser(
         "design", help="sliding mode observer design (Section 3)",
         description="Design the sliding mode observer: conditions, T1, LMIs (13)-(14), gains.")
@@ -437,6 +457,28 @@ def _envelope(args: argparse.Namespace) -> int:
     _emit(args, {"out": str(args.out), "summary": report["summary"],
                  "thresholds": report["thresholds"], "elapsed_s": report["elapsed_s"]},
           _table("envelope map", rows) + f"\nwritten to {args.out}")
+    return 0
+
+
+@command("aircraft")
+def _aircraft(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from .aircraft import CaseSettings, write_aircraft
+
+    folder = output_folder(args.out, "aircraft", args.force)
+    settings = CaseSettings(calibration_runs=args.calibration_runs,
+                            fault_free_runs=args.fault_free_runs, turbulence=args.turbulence,
+                            seed=args.seed)
+    reports = write_aircraft(Path(folder), tuple(dict.fromkeys(args.aircraft)), settings)
+    rows = [["aircraft", "false alarms", "detected", "isolated", "s"]]
+    for r in reports:
+        rows.append([r["aircraft"], f"{r['false_alarms']}/{r['fault_free_runs']}",
+                     f"{sum(c['detected'] for c in r['cases'])}/{len(r['cases'])}",
+                     f"{sum(c['correct'] for c in r['cases'])}/{len(r['cases'])}",
+                     f"{r['seconds']:.0f}"])
+    _emit(args, {"out": str(folder), "aircraft": reports},
+          _table("JSBSim aircraft", rows) + f"\nwritten to {folder}")
     return 0
 
 
@@ -754,7 +796,10 @@ def _simulate_plant(args: argparse.Namespace) -> int:
         **payload,
     }
     if args.plot:
-        _plot_run(result, args.plot, diagnosis)
+        from .plots import figure_plant_run
+
+        figure_plant_run(result, diagnosis, args.plot, title=plant.name,
+                         units=getattr(plant, "state_units", None))
     rows = [["state", "final deviation"]] + [
         [n, f"{v:.4g}"] for n, v in zip(plant.state_names, result.x_deviation[-1], strict=True)]
     detection = (f"alarm at t = {diagnosis.detection_time:.4f} s, isolated actuator "

@@ -162,6 +162,52 @@ def figure_run(result, diagnosis, path, title=None):
     plt.close(fig)
 
 
+def figure_plant_run(result, diagnosis, path, title=None, units=None):
+    """:func:`figure_run` for any plant (``--plant``): each state's deviation from trim with
+    the detector's estimate, the residual against its threshold, and each surface's command
+    and applied deflection, named after the plant's states and inputs; ``units`` one label
+    per state (angles in rad are drawn in deg)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    style()
+    n, m = len(result.state_names), len(result.input_names)
+    units = tuple(units) if units is not None else ("rad",) * n
+    state_rows, input_rows = (n + 1) // 2, (m + 1) // 2
+    rows = state_rows + 1 + input_rows
+    fig = plt.figure(figsize=(11, 1.9 * rows + 0.8))
+    grid = fig.add_gridspec(rows, 2)
+    estimate = next(iter(result.observers.values())).xhat if result.observers else None
+    for j, name in enumerate(result.state_names):
+        ax = fig.add_subplot(grid[j // 2, j % 2])
+        scale, unit = (np.degrees(1.0), units[j].replace("rad", "deg")) \
+            if units[j].startswith("rad") else (1.0, units[j])
+        ax.plot(result.t, scale * result.x_deviation[:, j], color="black", label=name)
+        if estimate is not None:
+            ax.plot(result.t, scale * estimate[:, j], color="tab:blue", linestyle="--",
+                    label=f"{name} estimate")
+        _shade_faults(ax, result)
+        ax.set_ylabel(f"{name} [{unit}]")
+        ax.legend(loc="upper right", fontsize=7)
+    plot_residual(diagnosis, ax=fig.add_subplot(grid[state_rows, :]), result=result)
+    for i, name in enumerate(result.input_names):
+        ax = fig.add_subplot(grid[state_rows + 1 + i // 2, i % 2])
+        ax.plot(result.t, np.degrees(result.u_c[:, i]), color="tab:blue", label="command")
+        ax.plot(result.t, np.degrees(result.u[:, i]), color="black", linestyle="--",
+                label="applied")
+        _shade_faults(ax, result)
+        ax.set_ylabel(f"{name} [deg]")
+        ax.set_xlabel("time [s]")
+        ax.legend(loc="upper right", fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, metadata=FIGURE_METADATA)
+    plt.close(fig)
+
+
 def figure_ftc(outcome, path, title=None):
     """A reconfigured run next to the same run without fault-tolerant control
     (:class:`smofdi.ftc.FTCOutcome`): the attitude (alpha, beta, gamma_v deviations from

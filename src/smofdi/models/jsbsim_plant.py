@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import shutil
 import tempfile
 import weakref
@@ -228,6 +229,7 @@ class JSBSimPlant:
     _throttle: float = field(default=0.0, init=False, repr=False)
 
     state_names = STATE_NAMES
+    state_units = STATE_UNITS
     #: Bryson's ranges of the LQR: 10 ft/s, 0.05 rad, 0.05 rad, 0.1 rad/s, 0.05 rad, 0.1 rad,
     #: 0.2 rad/s, 0.1 rad/s
     state_range = (10.0, 0.05, 0.05, 0.1, 0.05, 0.1, 0.2, 0.1)
@@ -260,7 +262,10 @@ class JSBSimPlant:
         for entry in source.iterdir():
             if entry.name != main.name:
                 os.symlink(entry, target / entry.name)
-        xml = main.read_text()
+        # the aircraft's network inputs (telnet, sockets) are left out: a batch of runs needs
+        # no port, and a second instance could not bind it
+        xml = re.sub(r"<input\b[^>]*\bport\s*=[^>]*?(/>|>.*?</input>)", "", main.read_text(),
+                     flags=re.S)
         end = xml.rfind("</flight_control>")
         if end < 0:
             raise ConfigError(f"aircraft {self.aircraft.model!r} has no <flight_control> for "
@@ -425,9 +430,10 @@ class JSBSimPlant:
             B[:, i] = (self.derivative(x0, u0 + e) - self.derivative(x0, u0 - e)) / (2 * e[i])
         self.start(np.zeros(n))
         C = np.eye(n) if C is None else np.asarray(C, float)
-        if D is None:  # gusts: a vertical one moves alpha, a lateral one beta
-            D = np.zeros((n, 2))
-            D[STATE_NAMES.index("alpha"), 0] = D[STATE_NAMES.index("beta"), 1] = 1.0
+        if D is None:  # the engines' thrust (not in the model), vertical and lateral gusts
+            D = np.zeros((n, 3))
+            for k, name in enumerate(("vt", "alpha", "beta")):
+                D[STATE_NAMES.index(name), k] = 1.0
         for array in (A, B):
             array.setflags(write=False)
         return LinearModel(A, B, C, np.asarray(D, float), x0.copy(), u0.copy(), STATE_NAMES,

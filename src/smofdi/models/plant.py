@@ -80,9 +80,11 @@ class ContinuousPlant:
         return xdot
 
     def trim(self) -> TrimPoint:
-        """The model's own trim, checked: the residual is the largest ``|xdot|`` there."""
+        """The model's own trim (``(x, u)`` or a :class:`TrimPoint`), checked: the residual
+        is the largest ``|xdot|`` there."""
         if self._trim is None:
-            x, u = self.model.trim()
+            point = self.model.trim()
+            x, u = (point.x, point.u) if isinstance(point, TrimPoint) else point
             x, u = np.asarray(x, float), np.asarray(u, float)
             if x.shape != (len(self.state_names),) or u.shape != (len(self.input_names),):
                 raise ConfigError(f"plant {self.name!r}: trim() must return x ({len(self.state_names)},) "
