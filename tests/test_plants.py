@@ -275,3 +275,86 @@ def test_the_hsv_through_the_plant_interface_flies_as_in_the_compiled_loop():
     da, db = scheme.diagnose(a), scheme.diagnose(b)
     assert da.detected and da.detection_time == db.detection_time
     assert da.isolated_actuators == db.isolated_actuators == (3,)
+
+
+PITCH_CAMPAIGN = """
+[campaign]
+name = "pitch"
+seed = 5
+runs = {runs}
+duration = 6.0
+dt = 0.01
+chunk_size = 3
+
+[plant]
+spec = "{spec}"
+
+[detector]
+calibration_runs = 4
+
+[faults]
+kinds = ["stuck", "bias"]
+actuators = [1, 2]
+stuck_values = [0.02, -0.02]
+bias_values = [0.02]
+onset = [3.0]
+fault_duration = 3.0
+fault_free_fraction = 0.25
+
+[dispersion]
+initial_state_std = [0.005, 0.005, 0.005]
+
+[sensors]
+noise_std = [1e-3, 2e-4, 1e-3]
+frame_rate = 100.0
+"""
+
+
+def test_a_campaign_on_a_stepped_plant_runs_on_processes_as_on_one(tmp_path):
+    """A campaign file with a [plant] table: the user's plant, its faults detected and
+    isolated, the same rows on two worker processes as on one."""
+    from smofdi.campaigns import load_campaign, run_campaign, summarise_campaign
+
+    path = tmp_path / "pitch.toml"
+    path.write_text(PITCH_CAMPAIGN.format(runs=9, spec=PITCH))
+    config = load_campaign(path)
+    assert config.stepped and config.eta_amplitude == (0.0, 0.0)
+    one = run_campaign(config, tmp_path / "one", workers=1, progress=False)
+    two = run_campaign(config, tmp_path / "two", workers=2, progress=False)
+    pd_cols = ["run", "kind", "actuator", "detected", "detection_time", "isolated_actuator"]
+    assert one[pd_cols].equals(two[pd_cols])
+    faulty = one[one.kind != "none"]
+    assert (one.status == "completed").all() and len(faulty) >= 5
+    assert faulty.detected.all() and (faulty.isolated_actuator == faulty.actuator).all()
+    assert not one[one.kind == "none"].detected.any()
+    summary = summarise_campaign(one)
+    assert summary["false_alarm_rate"] == 0.0 and summary["detection_probability"] == 1.0
+
+
+@pytest.mark.parametrize("extra, match", [
+    ("[dispersion]\neta_amplitude = [0.01, 0.01]\n", "eta_amplitude is the HSV's"),
+    ("[trajectory]\npoints = [[0, 15, 33528]]\n", r"\[trajectory\] is the HSV's"),
+])
+def test_a_plant_campaign_refuses_the_hsv_options(tmp_path, extra, match):
+    from smofdi.campaigns import load_campaign
+
+    text = PITCH_CAMPAIGN.format(runs=4, spec=PITCH)
+    if extra.startswith("[dispersion]"):
+        text = text.replace("[dispersion]\n", extra)
+    else:
+        text += extra
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=match):
+        load_campaign(path)
+
+
+def test_a_plant_campaign_checks_its_sizes_against_the_plant(tmp_path):
+    from smofdi.campaigns import load_campaign, run_campaign
+
+    path = tmp_path / "bad.toml"
+    path.write_text(PITCH_CAMPAIGN.format(runs=4, spec=PITCH).replace(
+        "initial_state_std = [0.005, 0.005, 0.005]", "initial_state_std = [0.005, 0.005]"))
+    with pytest.raises(ConfigError, match="initial_state_std has 2 entries; PitchPlant has 3"):
+        run_campaign(load_campaign(path), tmp_path / "out", workers=1, progress=False)
+    assert not (tmp_path / "out" / "chunks").exists()

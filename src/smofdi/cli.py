@@ -348,7 +348,8 @@ def _add_campaign_source(parser: argparse.ArgumentParser) -> None:
     """FILE | --example NAME, --out, --runs, --workers: shared by campaign and compare."""
     parser.add_argument("file", nargs="?", help="campaign TOML file")
     parser.add_argument("--example", help="a shipped campaign instead of FILE: paper, "
-                        "realistic, benchmark, sizes, sizes_ploe, two_faults, trajectory")
+                        "realistic, benchmark, sizes, sizes_ploe, two_faults, trajectory, "
+                        "ftc, f16 (JSBSim's F-16; campaign only)")
     parser.add_argument("--out", required=True, help="output folder")
     parser.add_argument("--force", action="store_true",
                         help="write into a non-empty folder that holds no output of this "

@@ -52,6 +52,9 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
     if config.ftc:
         raise ValueError("smofdi compare compares the detectors; fault-tolerant control "
                          "([campaign] ftc = true) runs in smofdi campaign, or set ftc = false")
+    if config.stepped:
+        raise ValueError(f"smofdi compare flies the HSV; a [plant] ({config.plant}) runs in "
+                         f"smofdi campaign")
     loop = closed_loop(HSVModel.build(config.vehicle, config.aero))
     detectors = build_detectors(loop.linear, config.sigma, baselines, sensors=config.sensors,
                                 position_limit=loop.position_limit)

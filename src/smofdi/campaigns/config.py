@@ -17,6 +17,12 @@ Validated on load, before any run starts; every error names the key::
                     mach_offset = [a, b], altitude_offset = [a, b] (each run's trajectory
                     shifted by a uniform draw), scheduled (true: the TS-fuzzy scheduled
                     scheme of smofdi.schedule, which needs [sensors] with a frame rate)
+    [plant]         spec ("jsbsim:f16", "path/to/file.py:NAME"; without the table the
+                    HSV), controller ("lqr" or "fcs"), turbulence (JSBSim's Milspec
+                    severity); a stepped plant runs by frames (100 Hz unless [sensors] says
+                    otherwise), with its own disturbances (no eta, no mass dispersion, no
+                    [model] or [trajectory]), one process per worker; initial_state_std has
+                    one entry per state (a JSBSim aircraft's default: its own spread)
 """
 
 from __future__ import annotations
@@ -74,7 +80,15 @@ class CampaignConfig:
     altitude_offset: tuple[float, float] = (0.0, 0.0)
     scheduled: bool = False
     ftc: bool = False  # fly each faulty run with fault-tolerant control too
+    plant: str = "hsv"  # or a stepped plant (smofdi.models.plant.load_plant)
+    controller: str = "lqr"
+    turbulence: int = 0
     source: str = field(default="", compare=False)
+
+    @property
+    def stepped(self) -> bool:
+        """Whether the plant steps itself (not the HSV of the compiled loop)."""
+        return self.plant != "hsv"
 
     @functools.cached_property
     def trajectory(self):
@@ -247,7 +261,7 @@ def _faults_table(f: dict, source: str, duration: float) -> dict:
     return kw
 
 
-def _dispersion_table(d: dict, source: str) -> dict:
+def _dispersion_table(d: dict, source: str, sized: bool = True) -> dict:
     if "noise_std" in d:
         raise ConfigError("[dispersion] noise_std: sensor noise is set in the [sensors] table "
                           "(noise_std, frame_rate, ...)")
@@ -256,7 +270,7 @@ def _dispersion_table(d: dict, source: str) -> dict:
     kw: dict = {}
     if "initial_state_std" in d:
         kw["initial_state_std"] = _numbers(d["initial_state_std"], "[dispersion] initial_state_std",
-                                           size=6, nonnegative=True)
+                                           size=6 if sized else None, nonnegative=True)
     if "eta_amplitude" in d:
         kw["eta_amplitude"] = _range(d["eta_amplitude"], "[dispersion] eta_amplitude")
     if "mass_scale" in d:
@@ -267,7 +281,7 @@ def _dispersion_table(d: dict, source: str) -> dict:
     return kw
 
 
-def _sensors_table(t: dict, source: str, duration: float) -> dict:
+def _sensors_table(t: dict, source: str, duration: float, outputs: int | None = 4) -> dict:
     keys = ("noise_std", "frame_rate", "bias", "quantization", "delay", "observer")
     check_keys(t, f"{source} [sensors]", set(), set(keys))
     options = {}
@@ -285,7 +299,10 @@ def _sensors_table(t: dict, source: str, duration: float) -> dict:
         options["observer"] = str(t["observer"])
     try:
         sensors = Sensors(**options)
-        sensors.check(4, duration)
+        if outputs is not None:  # a stepped plant's outputs are checked when it is built
+            sensors.check(outputs, duration)
+        elif not sensors.discrete:
+            raise ValueError("a [plant] runs by frames: observer = 'discrete'")
     except ValueError as exc:
         raise ConfigError(f"[sensors] {exc}") from None
     return {"sensor_options": tuple(sorted(options.items()))}
@@ -315,10 +332,44 @@ def _trajectory_table(t: dict, source: str) -> dict:
     return kw
 
 
+def _plant_table(t: dict, source: str, data: dict) -> dict:
+    check_keys(t, f"{source} [plant]", {"spec"}, {"controller", "turbulence"})
+    spec = str(t["spec"])
+    if spec == "hsv" or not (spec.startswith("jsbsim:") or ".py:" in spec):
+        raise ConfigError(f"[plant] spec: expected jsbsim:AIRCRAFT or path/to/file.py:NAME "
+                          f"(leave the table out for the HSV), got {spec!r}")
+    kw: dict = {"plant": spec}
+    if "controller" in t:
+        if t["controller"] not in ("lqr", "fcs"):
+            raise ConfigError(f"[plant] controller: expected lqr or fcs, got {t['controller']!r}")
+        kw["controller"] = t["controller"]
+    if "turbulence" in t:
+        kw["turbulence"] = _integer(t["turbulence"], "[plant] turbulence", 0)
+    for table in ("model", "trajectory"):
+        if table in data:
+            raise ConfigError(f"[{table}] is the HSV's: a [plant] flies its own condition")
+    dispersion = data.get("dispersion", {})
+    for key in ("eta_amplitude", "mass_scale"):
+        if key in dispersion:
+            raise ConfigError(f"[dispersion] {key} is the HSV's: a [plant] has its own "
+                              f"disturbances (JSBSim: [plant] turbulence)")
+    kw["eta_amplitude"] = (0.0, 0.0)
+    if "initial_state_std" not in dispersion:
+        if not spec.startswith("jsbsim:"):
+            raise ConfigError("[dispersion] initial_state_std: give one number per state of "
+                              "the plant")
+        from ..models.jsbsim_plant import JSBSimPlant
+
+        kw["initial_state_std"] = tuple(JSBSimPlant.spread)
+    if data["campaign"].get("ftc"):
+        raise ConfigError("[campaign] ftc = true is the HSV's; leave it out with a [plant]")
+    return kw
+
+
 def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
     """Validate a parsed campaign file, table by table."""
     check_keys(data, source, {"campaign", "faults"},
-               {"model", "detector", "dispersion", "sensors", "trajectory"})
+               {"model", "detector", "dispersion", "sensors", "trajectory", "plant"})
     for name, table in data.items():
         if not isinstance(table, dict):
             raise ConfigError(f"{source} [{name}] must be a table of keys, got "
@@ -331,9 +382,15 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
         raise ConfigError(f"[faults] fault_duration ({kw['fault_duration']:g} s) must be at "
                           f"least [campaign] dt ({kw.get('dt', 0.01):g} s): a shorter fault "
                           f"ends within one step and every run would fail")
-    kw.update(_dispersion_table(data.get("dispersion", {}), source))
+    stepped = "plant" in data
+    kw.update(_dispersion_table(data.get("dispersion", {}), source, sized=not stepped))
+    if stepped:
+        kw.update(_plant_table(data["plant"], source, data))
     if "sensors" in data:
-        kw.update(_sensors_table(data["sensors"], source, kw.get("duration", 20.0)))
+        kw.update(_sensors_table(data["sensors"], source, kw.get("duration", 20.0),
+                                 outputs=None if stepped else 4))
+    elif stepped:  # a stepped plant runs by frames
+        kw["sensor_options"] = (("frame_rate", 100.0),)
     if "trajectory" in data:
         kw.update(_trajectory_table(data["trajectory"], source))
         if kw.get("ftc"):

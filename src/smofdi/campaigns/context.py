@@ -14,6 +14,7 @@ from dataclasses import dataclass, replace
 from ..closed_loop import ClosedLoop, closed_loop
 from ..detection.decision import Threshold
 from ..detection.scheme import FDIScheme, build_scheme
+from ..errors import ConfigError
 from ..models.hsv import HSVModel
 from ..simulation import Simulator
 from .config import CampaignConfig
@@ -27,9 +28,9 @@ class CampaignContext:
     """The nominal closed loop, the scheme (with the campaign's threshold, when given) and
     the simulator that carries its observers."""
 
-    loop: ClosedLoop
+    loop: ClosedLoop  # an ExternalClosedLoop for a stepped plant
     scheme: FDIScheme
-    simulator: Simulator
+    simulator: Simulator  # an ExternalLoop for a stepped plant
 
 
 @functools.lru_cache(maxsize=64)
@@ -42,8 +43,34 @@ _CONTEXTS: dict = {}
 _THRESHOLDS: dict = {}
 
 
+def _stepped_design(config: CampaignConfig) -> CampaignContext:
+    """The context of a campaign on a stepped plant (a ``[plant]`` table), its sizes checked
+    against the file's before any run."""
+    from ..closed_loop import plant_loop
+
+    loop = plant_loop(config.plant, config.controller, config.turbulence)
+    plant = loop.model
+    n, m, p = loop.linear.A.shape[0], loop.linear.B.shape[1], loop.linear.C.shape[0]
+    if len(config.initial_state_std) != n:
+        raise ConfigError(f"[dispersion] initial_state_std has {len(config.initial_state_std)} "
+                          f"entries; {plant.name} has {n} states ({', '.join(plant.state_names)})")
+    if max(config.actuators) > m:
+        raise ConfigError(f"[faults] actuators: {plant.name} has {m} inputs "
+                          f"({', '.join(plant.input_names)}), numbered 1-{m}")
+    try:
+        config.sensors.check(p, config.duration)
+    except ValueError as exc:
+        raise ConfigError(f"[sensors] {exc} ({plant.name} has {p} outputs)") from None
+    scheme = build_scheme(loop.linear, sigma=config.sigma, sensors=config.sensors,
+                          position_limit=loop.position_limit,
+                          multiple_faults=config.multiple_faults)
+    return CampaignContext(loop, scheme, scheme.simulator_for(loop))
+
+
 def _design(config: CampaignConfig) -> CampaignContext:
     key = _digest(config)
+    if key not in _DESIGNS and config.stepped:
+        _DESIGNS[key] = _stepped_design(config)
     if key not in _DESIGNS:
         model = HSVModel.build(config.vehicle, config.aero)
         if config.trajectory is not None:

@@ -46,7 +46,8 @@ def draw_run(config: CampaignConfig, run: int, fault_free: bool = False) -> dict
             kind2, actuator2, size2 = fault([a for a in config.actuators if a != actuator])
             spec.update(kind2=kind2, actuator2=actuator2, size2=size2,
                         onset2=float(onset + config.second_fault_gap))
-    x0 = rng.normal(0.0, 1.0, 6) * np.array(config.initial_state_std)
+    spread = np.array(config.initial_state_std)
+    x0 = rng.normal(0.0, 1.0, spread.size) * spread
     spec.update({f"x0_{j}": float(v) for j, v in enumerate(x0)})
     spec["eta_amplitude"] = float(rng.uniform(*config.eta_amplitude))
     spec["mass_scale"] = float(rng.uniform(*config.mass_scale))
@@ -64,8 +65,9 @@ def calibration_draws(config: CampaignConfig) -> list[dict]:
             for i in range(config.calibration_runs)]
 
 
-def scenario_for(config: CampaignConfig, spec: dict) -> Scenario:
-    """The scenario of a drawn run."""
+def scenario_for(config: CampaignConfig, spec: dict, channels: int = 1) -> Scenario:
+    """The scenario of a drawn run; ``channels`` the uncertainty channels of a stepped
+    plant's design (it flies with its own disturbances, none of the scenario's)."""
     faults = []
     second = spec.get("kind2", "none") not in (None, "none")
     for suffix in ("", "2") if second else ("",):
@@ -89,8 +91,10 @@ def scenario_for(config: CampaignConfig, spec: dict) -> Scenario:
         trajectory = trajectory.shifted(spec.get("mach_offset", 0.0),
                                         spec.get("altitude_offset", 0.0))
     return Scenario(duration=config.duration, dt=config.dt, faults=faults, trajectory=trajectory,
-                    initial_state=tuple(spec[f"x0_{j}"] for j in range(6)),
-                    uncertainty=Uncertainty((spec["eta_amplitude"],), (1.0,), (0.0,)),
+                    initial_state=tuple(spec[f"x0_{j}"]
+                                        for j in range(len(config.initial_state_std))),
+                    uncertainty=Uncertainty.none(channels) if config.stepped else
+                    Uncertainty((spec["eta_amplitude"],), (1.0,), (0.0,)),
                     sensors=config.sensors, seed=spec["noise_seed"],
                     maneuver=config.maneuver, record_every=1, label=f"run {spec['run']}")
 
@@ -110,8 +114,12 @@ def calibration_flights(config: CampaignConfig, nominal: Simulator,
     """The results of the campaign's fault-free calibration runs
     (:func:`calibration_draws`), each flown on its own dispersed plant around ``nominal``
     (which carries the observers), on ``workers`` threads (default: all cores)."""
-    def fly(spec):
-        return simulator_for(spec, nominal).run(scenario_for(config, spec))
+    channels = nominal.packed.h
 
+    def fly(spec):
+        return simulator_for(spec, nominal).run(scenario_for(config, spec, channels))
+
+    if config.stepped:  # one plant instance: one flight after another
+        return [fly(spec) for spec in calibration_draws(config)]
     with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
         return list(pool.map(fly, calibration_draws(config)))

@@ -10,7 +10,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from ..detection.decision import Threshold
-from ..ftc import FaultTolerantLoop, attitude_error, survived
+from ..ftc import ATTITUDE_STATES, FaultTolerantLoop, attitude_error, survived
 from .config import CampaignConfig
 from .context import context
 from .draws import draw_run, scenario_for, simulator_for
@@ -61,7 +61,7 @@ def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
     scheme = shared.scheme
     row = dict(spec)
     try:
-        scenario = scenario_for(config, spec)
+        scenario = scenario_for(config, spec, shared.simulator.packed.h)
         simulator = simulator_for(spec, shared.simulator)
         if config.ftc:
             tolerant = FaultTolerantLoop.of(scheme, simulator, shared.loop.linear,
@@ -72,8 +72,13 @@ def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
         else:
             result = simulator.run(scenario)
             diagnosis = scheme.diagnose(result)
-        row.update(survived=survived(result),
-                   attitude_error_max=float(np.max(attitude_error(result)[1])))
+        states = getattr(shared.loop.model, "attitude_states", ATTITUDE_STATES)
+        if set(states) <= set(result.state_names):
+            row.update(survived=survived(result, states=states),
+                       attitude_error_max=float(np.max(attitude_error(result,
+                                                                      states=states)[1])))
+        else:  # a plant without those attitude states
+            row.update(survived=None, attitude_error_max=None)
         metrics = diagnosis.metrics(scenario.faults)
         peak_before, peak_after = residual_peaks(config, spec, result, diagnosis,
                                                  scheme.settings.arming_time)
@@ -103,7 +108,7 @@ def execute_chunk(config: CampaignConfig, threshold: Threshold, runs, workers: i
                   ) -> list[dict]:
     """Rows of the given runs (one per run), on ``workers`` threads."""
     specs = [draw_run(config, int(r)) for r in runs]
-    if workers <= 1:
+    if workers <= 1 or config.stepped:  # a stepped plant: one instance per process
         return [run_one(config, threshold, s) for s in specs]
     with ThreadPoolExecutor(max_workers=workers) as pool:
         return list(pool.map(lambda s: run_one(config, threshold, s), specs))

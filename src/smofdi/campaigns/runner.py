@@ -1,4 +1,5 @@
-"""Running a campaign: locally on threads (default) or on a ``dask.distributed`` cluster.
+"""Running a campaign: locally on threads (default; a stepped plant such as a JSBSim aircraft
+on processes) or on a ``dask.distributed`` cluster.
 
 Runs are grouped in chunks; a finished chunk goes to the store at once (see
 :mod:`smofdi.campaigns.store`), so a campaign interrupted anywhere (Ctrl-C, a killed process,
@@ -66,6 +67,33 @@ def _run_local(config, threshold, todo, store, bar, workers, identity_of):
             bar.update(len(rows))
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_processes(config, threshold, todo, store, bar, workers, identity_of):
+    """A stepped plant (one simulator instance, its loop in Python): chunks on ``workers``
+    processes, each with its own plant and design (:func:`remote_chunk`), a bounded number
+    of chunks ahead."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    workers = workers or os.cpu_count() or 1
+    payload, limits = config.to_dict(), threshold.to_dict()
+    pending: deque = deque()
+    chunks = iter(todo)
+    with ProcessPoolExecutor(max_workers=workers,
+                             mp_context=multiprocessing.get_context("spawn")) as pool:
+        while True:
+            while len(pending) < IN_FLIGHT_PER_WORKER * workers:
+                k, r = next(chunks, (None, None))
+                if k is None:
+                    break
+                pending.append((k, r, pool.submit(remote_chunk, payload, limits, list(r))))
+            if not pending:
+                break
+            k, r, future = pending.popleft()
+            rows = future.result()
+            store.write(k, rows, identity_of(k, r))
+            bar.update(len(rows))
 
 
 def _connect(scheduler: str):
@@ -157,8 +185,11 @@ def run_campaign(config: CampaignConfig, out: str | Path, *, workers: int | None
         with bar:
             if client is not None:
                 _run_dask(config, threshold, todo, store, bar, client, identity_of)
+            elif config.stepped and (workers or os.cpu_count() or 1) > 1:
+                _run_processes(config, threshold, todo, store, bar, workers, identity_of)
             else:
-                _run_local(config, threshold, todo, store, bar, workers, identity_of)
+                _run_local(config, threshold, todo, store, bar,
+                           1 if config.stepped else workers, identity_of)
     finally:
         bar.close()
         if client is not None:

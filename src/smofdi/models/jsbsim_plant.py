@@ -230,6 +230,8 @@ class JSBSimPlant:
 
     state_names = STATE_NAMES
     state_units = STATE_UNITS
+    #: the attitude a run's survival and attitude error are judged on
+    attitude_states = ("alpha", "beta", "phi")
     #: Bryson's ranges of the LQR: 10 ft/s, 0.05 rad, 0.05 rad, 0.1 rad/s, 0.05 rad, 0.1 rad,
     #: 0.2 rad/s, 0.1 rad/s
     state_range = (10.0, 0.05, 0.05, 0.1, 0.05, 0.1, 0.2, 0.1)
