@@ -358,3 +358,19 @@ def test_a_plant_campaign_checks_its_sizes_against_the_plant(tmp_path):
     with pytest.raises(ConfigError, match="initial_state_std has 2 entries; PitchPlant has 3"):
         run_campaign(load_campaign(path), tmp_path / "out", workers=1, progress=False)
     assert not (tmp_path / "out" / "chunks").exists()
+
+
+def test_trim_and_linearize_take_a_plant():
+    done = subprocess.run([sys.executable, "-m", "smofdi.cli", "trim", "--plant", PITCH,
+                           "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    trim = json.loads(done.stdout)
+    assert trim["state_names"] == ["alpha", "q", "theta"] and trim["residual"] < 1e-12
+    done = subprocess.run([sys.executable, "-m", "smofdi.cli", "linearize", "--plant", PITCH,
+                           "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    lin = json.loads(done.stdout)
+    assert np.asarray(lin["B"]).shape == (3, 2) and lin["B"][1][0] == pytest.approx(-12.0)
+    bad = subprocess.run([sys.executable, "-m", "smofdi.cli", "trim", "--plant",
+                          "jsbsim:nope"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "no shipped aircraft file named 'nope'" in bad.stderr

@@ -9,7 +9,10 @@ deviations with the sensors' noise (and JSBSim's turbulence, when asked), then
   seeds);
 * on each surface: stuck at +/- 2 deg from trim, a +2 deg bias (no manoeuvre), and a 50 %
   PLOE under the alpha/beta doublets (a PLOE of a surface that does not move produces no
-  fault signal), each from 10 s in a 30 s flight;
+  fault signal), each from 10 s in a 30 s flight. The doublets are the HSV's
+  (``smofdi.simulation.scenario.MANEUVERS["doublet"]``) times ``doublet_scale`` = 4: 2 deg
+  of alpha and 1.2 deg of beta, 0.5 s each way (the HSV's size moves a 737's surfaces by
+  a few hundredths of a degree);
 
 and a Fig. 4-style figure of the stuck elevator. Everything is written to ``DIR``:
 ``aircraft.json``, ``aircraft.md`` and the figures.
@@ -28,6 +31,7 @@ from .datafiles import json_text
 from .detection.calibration import calibrated_scheme, random_initial_state
 from .faults import PLOE, Bias, Stuck
 from .simulation import Scenario, Sensors, Uncertainty
+from .simulation.scenario import MANEUVERS
 
 __all__ = ["CaseSettings", "run_aircraft", "AIRCRAFT"]
 
@@ -39,7 +43,8 @@ ONSET = 10.0
 @dataclass(frozen=True)
 class CaseSettings:
     """Flights of 30 s at 100 Hz; ``calibration_runs`` and ``fault_free_runs`` fault-free
-    flights; ``turbulence`` JSBSim's Milspec severity (0 none, 3 light); ``seed``."""
+    flights; ``turbulence`` JSBSim's Milspec severity (0 none, 3 light); ``seed``;
+    ``doublet_scale`` the PLOE cases' doublets over the HSV's."""
 
     duration: float = 30.0
     frame_rate: float = 100.0
@@ -47,6 +52,7 @@ class CaseSettings:
     fault_free_runs: int = 50
     turbulence: int = 0
     seed: int = 2026
+    doublet_scale: float = 4.0
 
 
 def _faults(inputs: tuple[str, ...]):
@@ -56,7 +62,8 @@ def _faults(inputs: tuple[str, ...]):
         yield name, "stuck +2 deg", Stuck(a, ONSET, math.inf, value=deg), "none"
         yield name, "stuck -2 deg", Stuck(a, ONSET, math.inf, value=-deg), "none"
         yield name, "bias +2 deg", Bias(a, ONSET, math.inf, value=deg), "none"
-        yield name, "PLOE 50 %, doublets", PLOE(a, ONSET, math.inf, effectiveness=0.5), "doublet"
+        yield name, "PLOE 50 %, doublets", PLOE(a, ONSET, math.inf, effectiveness=0.5), \
+            "doublet"
 
 
 def run_aircraft(name: str, settings: CaseSettings, out: Path | None = None) -> dict:
@@ -71,9 +78,13 @@ def run_aircraft(name: str, settings: CaseSettings, out: Path | None = None) -> 
     sensors = Sensors(noise_std=plant.noise_std, frame_rate=settings.frame_rate)
     calibration, flights = (np.random.default_rng(s) for s in
                             np.random.SeedSequence(settings.seed).spawn(2))
+    doublet = MANEUVERS["doublet"].scaled(settings.doublet_scale)
+    # calibrated on flights with the doublets (the more demanding for false alarms: the
+    # manoeuvre shows the linear model's mismatch); false alarms counted on flights with
+    # and without them, alternately
     scheme, simulator = calibrated_scheme(
         loop, runs=settings.calibration_runs, rng=calibration, duration=settings.duration,
-        uncertainty=uncertainty, sensors=sensors, spread=loop.spread)
+        uncertainty=uncertainty, sensors=sensors, spread=loop.spread, maneuver=doublet)
 
     def scenario(faults=(), maneuver="none"):
         return Scenario(duration=settings.duration, dt=1.0 / settings.frame_rate,
@@ -81,13 +92,14 @@ def run_aircraft(name: str, settings: CaseSettings, out: Path | None = None) -> 
                         sensors=sensors, seed=int(flights.integers(2 ** 31)),
                         initial_state=random_initial_state(flights, loop.spread))
 
-    false_alarms = []
-    for _ in range(settings.fault_free_runs):
-        diagnosis = scheme.diagnose(simulator.run(scenario()))
-        false_alarms.append(diagnosis.detection_time if diagnosis.detected else None)
+    false_alarms = {"none": 0, "doublet": 0}
+    for k in range(settings.fault_free_runs):
+        flown = "doublet" if k % 2 else "none"
+        diagnosis = scheme.diagnose(simulator.run(scenario((), doublet if k % 2 else "none")))
+        false_alarms[flown] += bool(diagnosis.detected)
     cases = []
     for surface, label, fault, maneuver in _faults(plant.input_names):
-        result = simulator.run(scenario((fault,), maneuver))
+        result = simulator.run(scenario((fault,), doublet if maneuver == "doublet" else "none"))
         diagnosis = scheme.diagnose(result)
         isolated = [plant.input_names[a - 1] for a in diagnosis.isolated_actuators]
         delay = diagnosis.detection_time - ONSET if diagnosis.detected else None
@@ -117,7 +129,8 @@ def run_aircraft(name: str, settings: CaseSettings, out: Path | None = None) -> 
         "turbulence": settings.turbulence,
         "threshold": scheme.threshold.level,
         "fault_free_runs": settings.fault_free_runs,
-        "false_alarms": sum(t is not None for t in false_alarms),
+        "false_alarms": sum(false_alarms.values()),
+        "false_alarms_by_maneuver": false_alarms,
         "cases": cases,
         "seconds": time.perf_counter() - started,
     }
@@ -131,14 +144,19 @@ def _markdown(reports: list[dict], settings: CaseSettings) -> str:
              f"2e-4 rad/s on the rates, "
              + ("no turbulence" if not settings.turbulence else
                 f"JSBSim's Milspec turbulence at severity {settings.turbulence}")
-             + f"; faults from {ONSET:g} s; threshold calibrated on "
-             f"{settings.calibration_runs} fault-free flights, false alarms counted on "
-             f"{settings.fault_free_runs} others. Delays in s after the onset; '-' not "
-             f"detected. Seed {settings.seed}; `smofdi aircraft --out DIR` reproduces it.", ""]
+             + f"; faults from {ONSET:g} s; the PLOE cases under alpha/beta doublets of "
+             f"{0.5 * settings.doublet_scale:g} and {0.3 * settings.doublet_scale:g} deg; "
+             f"threshold calibrated on "
+             f"{settings.calibration_runs} fault-free flights with those doublets, false "
+             f"alarms counted on {settings.fault_free_runs} others, half with them. Delays "
+             f"in s after the onset; '-' not detected. Seed {settings.seed}; "
+             f"`smofdi aircraft --out DIR` reproduces it.", ""]
     for r in reports:
         lines += [f"## {r['description']}", "",
                   f"False alarms: {r['false_alarms']} of {r['fault_free_runs']} fault-free "
-                  f"flights. Trim residual {r['trim']['residual']:.2g}.", "",
+                  f"flights (half of them with the doublets: "
+                  f"{r['false_alarms_by_maneuver']['doublet']} there). Trim residual "
+                  f"{r['trim']['residual']:.2g}.", "",
                   "| surface | fault | manoeuvre | detected after [s] | isolated to | run |",
                   "|---|---|---|---|---|---|"]
         for c in r["cases"]:

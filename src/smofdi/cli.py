@@ -81,6 +81,20 @@ def _add_model_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--atmosphere", choices=("ussa76", "exponential"))
     group.add_argument("--euler-terms", choices=("paper", "standard"), default="paper",
                        help="gyroscopic terms of eq. (1): as printed (paper) or textbook signs")
+    group.add_argument("--plant", default="hsv", metavar="SPEC",
+                       help="the vehicle: hsv (the paper's, default; the options above), "
+                            "jsbsim:AIRCRAFT (a JSBSim aircraft: f16, 737 or an aircraft "
+                            "file; needs pip install -e '.[jsbsim]') or path/to/file.py:NAME "
+                            "(your own, see docs/plants.md)")
+
+
+def _stepped_plant(args: argparse.Namespace):
+    """The ``--plant`` of trim and linearize other than the HSV, or ``None``."""
+    if args.plant == "hsv":
+        return None
+    from .models.plant import load_plant
+
+    return load_plant(args.plant)
 
 
 def model_from_args(args: argparse.Namespace):
@@ -116,6 +130,17 @@ def _emit(args: argparse.Namespace, payload: dict, text: str) -> None:
 def _trim(args: argparse.Namespace) -> int:
     from .models import INPUT_NAMES, STATE_NAMES
 
+    plant = _stepped_plant(args)
+    if plant is not None:
+        point = plant.trim()
+        rows = [["variable", "value"]]
+        rows += [[n, f"{v:.6g}"] for n, v in zip(plant.state_names, point.x, strict=True)]
+        rows += [[n, f"{v:.6g}"] for n, v in zip(plant.input_names, point.u, strict=True)]
+        _emit(args, {"plant": plant.name, "state_names": list(plant.state_names),
+                     "input_names": list(plant.input_names), "x": point.x.tolist(),
+                     "u": point.u.tolist(), "residual": point.residual, **point.condition},
+              _table(f"trim of {plant.name}", rows) + f"\nresidual {point.residual:.3g}")
+        return 0
     model = model_from_args(args)
     point = model.trim()
     rows = [["variable", "value [rad]", "value [deg]"]]
@@ -131,8 +156,12 @@ def _trim(args: argparse.Namespace) -> int:
 
 @command("linearize")
 def _linearize(args: argparse.Namespace) -> int:
-    model = model_from_args(args)
-    linear = model.linearize(model.trim())
+    plant = _stepped_plant(args)
+    if plant is not None:
+        linear = plant.linearize(plant.trim())
+    else:
+        model = model_from_args(args)
+        linear = model.linearize(model.trim())
     text = "\n\n".join(_matrix(f"{k} =", getattr(linear, k)) for k in ("A", "B", "C", "D"))
     _emit(args, linear.to_dict(), text)
     return 0
@@ -539,11 +568,6 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
                        help="fault-tolerant control: after an isolated fault, re-allocate the "
                             "LQR's moments over the surfaces left (the JSON gains 'ftc'; "
                             "--plot then shows the run with and without it)")
-    group.add_argument("--plant", default="hsv", metavar="SPEC",
-                       help="the vehicle: hsv (the paper's, default), jsbsim:AIRCRAFT (a "
-                            "JSBSim aircraft: f16, 737 or an aircraft file; needs pip install "
-                            "-e '.[jsbsim]') or path/to/file.py:NAME (your own, see "
-                            "docs/plants.md)")
     group.add_argument("--controller", choices=("lqr", "fcs"), default="lqr",
                        help="another --plant: smofdi's LQR on its linearisation (default) or "
                             "the aircraft's own flight control system")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numba
 import numpy as np
@@ -101,6 +101,14 @@ class Maneuver:
             np.array([k.start for k in c], dtype=float),
             np.array([k.width if k.kind == "doublet" else k.frequency for k in c], dtype=float),
         )
+
+    def scaled(self, factor: float) -> Maneuver:
+        """The same manoeuvre with every amplitude times ``factor`` (named ``NAME x
+        FACTOR``)."""
+        if not (math.isfinite(factor) and factor > 0):
+            raise ValueError(f"a manoeuvre's scale must be a positive number, got {factor!r}")
+        return Maneuver(f"{self.name} x{factor:g}", tuple(
+            replace(k, amplitude=k.amplitude * factor) for k in self.components))
 
 
 _DEG = math.pi / 180.0
