@@ -51,7 +51,7 @@ class CaseSettings:
     calibration_runs: int = 20
     fault_free_runs: int = 50
     turbulence: int = 0
-    seed: int = 2026
+    seed: int = 2022
     doublet_scale: float = 4.0
 
 

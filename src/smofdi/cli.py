@@ -220,6 +220,13 @@ deflection in rad (stuck, unless --absolute-stuck), the remaining effectiveness 
 Example: --fault stuck:3:0.006:5:10 --fault ploe:2:0.2:5:10"""
 
 
+def _add_out_options(parser: argparse.ArgumentParser, kind: str) -> None:
+    """``--out`` (required) and ``--force`` of a command that writes a folder of ``kind``."""
+    parser.add_argument("--out", required=True, help="output folder")
+    parser.add_argument("--force", action="store_true",
+                        help=f"write into a non-empty folder that holds no {kind} output")
+
+
 def _add_output_options(parser: argparse.ArgumentParser, quiet: bool = False) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     if quiet:
@@ -282,10 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "map and along three trajectories, with the scheme designed at the design "
                     "point and with the scheduled (TS-fuzzy) one; write heatmaps (PNG), "
                     "envelope.json and envelope.html into OUT.")
-    envelope_parser.add_argument("--out", required=True, help="output folder")
-    envelope_parser.add_argument("--force", action="store_true",
-                                 help="write into a non-empty folder that holds no envelope "
-                                      "output")
+    _add_out_options(envelope_parser, "envelope")
     envelope_parser.add_argument("--mach", type=_span, default=(10.0, 18.0, 0.5),
                                  metavar="FIRST:LAST:STEP", help="the map's Mach numbers "
                                  "(10:18:0.5)")
@@ -311,10 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "'.[jsbsim]'): false alarms on fault-free flights, stuck, bias and PLOE "
                     "faults on each surface; writes aircraft.json, aircraft.md and figures "
                     "into OUT.")
-    aircraft_parser.add_argument("--out", required=True, help="output folder")
-    aircraft_parser.add_argument("--force", action="store_true",
-                                 help="write into a non-empty folder that holds no aircraft "
-                                      "output")
+    _add_out_options(aircraft_parser, "aircraft")
     aircraft_parser.add_argument("--aircraft", nargs="+", default=["f16", "737"],
                                  choices=("f16", "737"), help="which aircraft (both)")
     aircraft_parser.add_argument("--turbulence", type=_integer(0), default=0,
