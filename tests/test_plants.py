@@ -119,6 +119,7 @@ def test_user_plant_faults_are_detected_and_isolated_by_name():
     scheme, simulator = calibrated_scheme(loop, runs=8, rng=np.random.default_rng(4),
                                           duration=8.0, uncertainty=Uncertainty.none(0),
                                           sensors=sensors, spread=loop.spread)
+    assert scheme.threshold.reference == 0.01  # a user's plant keeps the adaptive one
     for spec, actuator in (("stuck:elevator:0.02:4:inf", 1), ("stuck:canard:-0.02:4:inf", 2)):
         fault = parse_fault(spec, loop.model.input_names)
         assert fault.actuator == actuator
@@ -219,6 +220,7 @@ def test_a_stuck_elevator_on_the_f16_is_detected_and_isolated():
     scheme, simulator = calibrated_scheme(loop, runs=6, rng=np.random.default_rng(2),
                                           duration=8.0, uncertainty=Uncertainty.none(3),
                                           sensors=sensors, spread=loop.spread)
+    assert not scheme.threshold.adaptive  # an aircraft's threshold is fixed
     for fault in (Stuck(2, 4.0, math.inf, value=math.radians(2.0)),
                   Bias(3, 4.0, math.inf, value=math.radians(2.0))):
         result = simulator.run(Scenario(duration=8.0, dt=0.01, faults=(fault,), seed=5,

@@ -15,7 +15,17 @@ from ..simulation import Scenario, Uncertainty
 from .scheme import build_scheme
 
 __all__ = ["INITIAL_SPREAD", "random_initial_state", "calibration_scenarios", "calibrate",
-           "calibrated_scheme"]
+           "calibrated_scheme", "threshold_reference", "REFERENCE"]
+
+#: [rad] the command RMS at which the adaptive threshold doubles (the HSV's)
+REFERENCE = 0.01
+
+
+def threshold_reference(loop) -> float:
+    """The adaptive threshold's reference of ``loop``'s plant: its ``threshold_reference``
+    (``inf``: a fixed threshold, as for the JSBSim aircraft), or :data:`REFERENCE`."""
+    model = getattr(loop, "model", None)
+    return float(getattr(model, "threshold_reference", REFERENCE))
 
 #: Standard deviation of the random initial deviations: rates 0.01 rad/s, angles 0.005 rad.
 INITIAL_SPREAD = (0.01, 0.01, 0.01, 0.005, 0.005, 0.005)
@@ -48,11 +58,16 @@ def calibration_scenarios(runs: int, rng: np.random.Generator, *, duration: floa
 
 
 def calibrate(detectors: dict, runner, scenarios, *, false_alarm_rate: float = 0.01,
-              margin: float = 2.0, workers: int | None = None) -> dict:
+              margin: float = 2.0, workers: int | None = None,
+              reference: float = REFERENCE) -> dict:
     """Every detector of ``detectors`` (name -> detector) calibrated on the fault-free
-    ``scenarios`` flown once by ``runner`` (which carries all their observers)."""
+    ``scenarios`` flown once by ``runner`` (which carries all their observers); the
+    threshold adaptive with ``reference`` (``inf``: fixed)."""
     results = runner.run_batch(scenarios, workers=workers)
-    return {name: detector.calibrate(results, false_alarm_rate=false_alarm_rate, margin=margin)
+    return {name: detector.calibrate(results, false_alarm_rate=false_alarm_rate, margin=margin,
+                                     adaptive=np.isfinite(reference),
+                                     reference=reference if np.isfinite(reference) else
+                                     REFERENCE)
             for name, detector in detectors.items()}
 
 
@@ -66,7 +81,8 @@ def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver: st
     given), and the simulator that carries its observers. With sensors that run the
     observers by frames the scheme is designed for that frame rate; with
     ``multiple_faults`` the bank has pair observers (a second fault on another actuator,
-    :meth:`FDIScheme.second_fault`). A :class:`smofdi.schedule.ScheduledScheme` given as
+    :meth:`FDIScheme.second_fault`). The threshold is adaptive with the plant's reference
+    (:func:`threshold_reference`). A :class:`smofdi.schedule.ScheduledScheme` given as
     ``scheme`` flies with its own scheduled simulator (``loop`` may then be ``None``)."""
     scheme = scheme or build_scheme(loop.linear, sensors=sensors,
                                     position_limit=loop.position_limit,
@@ -76,5 +92,6 @@ def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver: st
                                       uncertainty=uncertainty, spread=spread,
                                       sensors=sensors, trajectory=trajectory)
     calibrated = calibrate({"scheme": scheme}, simulator, scenarios,
-                           false_alarm_rate=false_alarm_rate, margin=margin)
+                           false_alarm_rate=false_alarm_rate, margin=margin,
+                           reference=threshold_reference(loop))
     return calibrated["scheme"], simulator

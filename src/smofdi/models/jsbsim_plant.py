@@ -230,6 +230,13 @@ class JSBSimPlant:
 
     state_names = STATE_NAMES
     state_units = STATE_UNITS
+    #: a fixed threshold (``inf``), not one that grows with the command: under turbulence,
+    #: under the PLOE cases' doublets and after a stuck surface's command winds up, the
+    #: aircraft's commands are tenths of a radian, and the adaptive threshold of the HSV
+    #: (doubling at 0.01 rad) rose above the faults: with it, the 737's PLOE and the F-16's
+    #: aileron faults in light turbulence went undetected (docs/plants.md); the fixed one is
+    #: calibrated on flights with the doublets
+    threshold_reference = math.inf
     #: the attitude a run's survival and attitude error are judged on
     attitude_states = ("alpha", "beta", "phi")
     #: Bryson's ranges of the LQR: 10 ft/s, 0.05 rad, 0.05 rad, 0.1 rad/s, 0.05 rad, 0.1 rad,
