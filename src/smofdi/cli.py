@@ -203,11 +203,11 @@ def _fault(text: str):
 
     parts = text.split(":")
     named = len(parts) > 1 and not parts[1].strip().lstrip("+-").isdigit()
+    checked = ":".join([parts[0], "1", *parts[2:]]) if named else text
     try:
-        fault = parse_fault(":".join([parts[0], "1", *parts[2:]]) if named else text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc).replace("'1'", repr(parts[1])) if named
-                                         else str(exc)) from None
+        fault = parse_fault(checked)
+    except ValueError as exc:  # the message quotes the spec as given
+        raise argparse.ArgumentTypeError(str(exc).replace(repr(checked), repr(text))) from None
     return text if named else fault
 
 

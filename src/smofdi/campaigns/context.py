@@ -9,11 +9,10 @@ apart from every campaign run ``default_rng([seed, run])`` and with other noise 
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass, replace
 
 from ..closed_loop import ClosedLoop, closed_loop
-from ..detection.calibration import REFERENCE, threshold_reference
+from ..detection.calibration import threshold_reference
 from ..detection.decision import Threshold
 from ..detection.scheme import FDIScheme, build_scheme
 from ..errors import ConfigError
@@ -116,9 +115,7 @@ def prepare(config: CampaignConfig) -> Threshold:
     if key not in _THRESHOLDS:
         shared = context(config)
         results = calibration_flights(config, shared.simulator)
-        reference = threshold_reference(shared.loop)
         _THRESHOLDS[key] = shared.scheme.calibrate(
             results, false_alarm_rate=config.false_alarm_rate, margin=config.margin,
-            adaptive=math.isfinite(reference),
-            reference=reference if math.isfinite(reference) else REFERENCE).threshold
+            reference=threshold_reference(shared.loop)).threshold
     return _THRESHOLDS[key]

@@ -65,9 +65,7 @@ def calibrate(detectors: dict, runner, scenarios, *, false_alarm_rate: float = 0
     threshold adaptive with ``reference`` (``inf``: fixed)."""
     results = runner.run_batch(scenarios, workers=workers)
     return {name: detector.calibrate(results, false_alarm_rate=false_alarm_rate, margin=margin,
-                                     adaptive=np.isfinite(reference),
-                                     reference=reference if np.isfinite(reference) else
-                                     REFERENCE)
+                                     reference=reference)
             for name, detector in detectors.items()}
 
 

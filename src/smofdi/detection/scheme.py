@@ -349,7 +349,8 @@ class _Thresholded:
                   adaptive: bool = True, reference: float = 0.01):
         """A copy with a threshold calibrated on fault-free ``results``.
 
-        ``reference`` [rad] is the command RMS at which the adaptive threshold doubles.
+        ``reference`` [rad] is the command RMS at which the adaptive threshold doubles
+        (``inf``: a fixed threshold, as ``adaptive=False``).
         """
         results = list(results)
         completed = [r for r in results if r.status.value == "completed"]

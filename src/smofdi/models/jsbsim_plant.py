@@ -357,6 +357,24 @@ class JSBSimPlant:
             if self._held is not None:
                 self._fdm[f"smofdi/held-{i}-value"] = float(self._held[i])
 
+    def _simple_trim(self) -> None:
+        """JSBSim's own trim (``simulation/do_simple_trim = 1``) from the initial condition
+        set now, engines running, with the aircraft's FCS driving the surfaces and nothing
+        pinned; JSBSim's exception when it fails."""
+        self._use_fcs(1.0)
+        self._pin(False)
+        self._fdm["propulsion/set-running"] = -1
+        self._fdm.run_ic()
+        self._fdm["simulation/do_simple_trim"] = 1
+
+    def _hand_over(self, u: np.ndarray) -> None:
+        """The surfaces to the controller's source at ``u`` (smofdi's command with ``lqr``;
+        the FCS keeps them with ``fcs``) and the held effectors pinned at their trim."""
+        if self.controller == "lqr":
+            self._use_fcs(0.0)
+            self.command(u)
+        self._pin(True)
+
     def trim(self) -> TrimPoint:
         """JSBSim's own trim (``simulation/do_simple_trim = 1``, engine running) at the
         aircraft's condition, with its FCS; then the surfaces switch to the controller's
@@ -366,16 +384,12 @@ class JSBSimPlant:
         if self._trim is not None:
             return self._trim
         fdm, a = self._fdm, self.aircraft
-        self._use_fcs(1.0)
-        self._pin(False)
         self.fault(np.ones(len(a.surfaces)), np.zeros(len(a.surfaces)))
         fdm["ic/h-sl-ft"] = a.altitude_ft
         fdm["ic/vc-kts" if a.speed[0] == "vc_kts" else "ic/mach"] = a.speed[1]
         fdm["ic/gamma-deg"] = a.gamma_deg
-        fdm.run_ic()
-        fdm["propulsion/set-running"] = -1
         try:
-            fdm["simulation/do_simple_trim"] = 1
+            self._simple_trim()
         except Exception as exc:  # JSBSim raises its own TrimFailureException
             raise ConfigError(f"JSBSim could not trim {a.model!r} at {a.altitude_ft:g} ft, "
                               f"{a.speed[0]} = {a.speed[1]:g}: {exc}") from None
@@ -384,10 +398,7 @@ class JSBSimPlant:
         self._kept = np.array([fdm[p] for p, _ in _KEPT])
         self._held = np.array([fdm[p] for p in a.held])
         self._throttle = float(fdm["fcs/throttle-cmd-norm"])
-        if self.controller == "lqr":
-            self._use_fcs(0.0)
-            self.command(u)
-        self._pin(True)
+        self._hand_over(u)
         xdot = self.derivative(x, u)
         residual = float(np.max(np.abs(xdot) * _STATE_STEP / _STATE_STEP.max()))
         speed = {"altitude_ft": a.altitude_ft, a.speed[0]: a.speed[1]}
@@ -485,21 +496,14 @@ class JSBSimPlant:
         # trim (JSBSim's trim from the trim state itself brings the engines to their steady
         # state there), then the deviation
         fdm.reset_to_initial_conditions(0)  # every model's own state, turbulence's included
-        fdm["propulsion/set-running"] = -1
         self._set_state(point.x)
-        self._use_fcs(1.0)
-        self._pin(False)
-        fdm.run_ic()
         try:
-            fdm["simulation/do_simple_trim"] = 1
+            self._simple_trim()
         except Exception as exc:
             raise RuntimeError(f"JSBSim could not return {self.aircraft.model!r} to its trim: "
                                f"{exc}") from None
         self._set_state(point.x + np.asarray(deviation, float))
-        if self.controller == "lqr":
-            self._use_fcs(0.0)
-            self.command(point.u)
-        self._pin(True)
+        self._hand_over(point.u)
         fdm["fcs/throttle-cmd-norm"] = self._throttle
         fdm["simulation/randomseed"] = int(seed) % (2 ** 31)
         fdm["atmosphere/randomseed"] = int(seed) % (2 ** 31)

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..faults import ActuatorLimits
 from ..models.linearize import LinearModel
-from .core import external_frame, fault_state
+from .core import diverged, external_frame, fault_state
 from .engine import (
     ClosedLoopRunner,
     PackedLoop,
@@ -74,7 +74,7 @@ class ExternalLoop(ClosedLoopRunner):
 
     @property
     def bound_text(self) -> str:
-        return f"non-finite or a deviation beyond {np.broadcast_to(self.bound, (self.packed.n,)).tolist()}"
+        return f"non-finite or a deviation beyond {self.packed.loop.bound.tolist()}"
 
     @property
     def own_controller(self) -> bool:
@@ -131,11 +131,10 @@ class ExternalLoop(ClosedLoopRunner):
         deviation = (np.zeros(n) if scenario.initial_state is None
                      else np.asarray(scenario.initial_state, float))
         plant.start(deviation, scenario.seed)
-        bound = np.broadcast_to(np.asarray(self.bound, float), (n,))
         limit = pk.actuators.saturation
         lam, f = np.ones(m), np.zeros(m)
         faults = record.faults
-        recorded, diverged, t_end = 0, False, float(frame_times[-1])
+        recorded, left, t_end = 0, False, float(frame_times[-1])
         last = frame_times.size - 1
         for j, t in enumerate(frame_times):
             x = plant.state()
@@ -145,8 +144,8 @@ class ExternalLoop(ClosedLoopRunner):
             # plant is handed at its first step), as in the compiled loop
             recorded = external_frame(j, float(t), x, pk.plant, pk.loop, record, pk.actuators,
                                       frames, bufs.workspace, bufs, out, recorded)
-            if not np.all(np.isfinite(x)) or np.any(np.abs(x - x_op) > bound):
-                diverged, t_end = True, float(t)
+            if diverged(x, x_op, pk.loop.bound):  # the compiled loop's divergence rule
+                left, t_end = True, float(t)
                 break
             if j == last:
                 break
@@ -157,7 +156,7 @@ class ExternalLoop(ClosedLoopRunner):
                 fault_state(start + 0.5 * h, start, faults, u_op, pk.actuators.position, lam, f)
                 plant.fault(lam, (1.0 - lam) * u_op + f)  # absolute: u_op + lam a + f
                 plant.step()
-        return self.result(scenario, out, recorded, diverged, t_end)
+        return self.result(scenario, out, recorded, left, t_end)
 
     def run_batch(self, scenarios, workers: int | None = None) -> list[SimulationResult]:
         """Runs one after another (the plant is one simulator instance)."""
