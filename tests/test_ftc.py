@@ -356,6 +356,18 @@ def test_a_campaign_flies_every_run_with_and_without_ftc(tmp_path):
     assert (~over.feasible_true.astype(bool)).all()
     assert (over.ftc_reason == "infeasible").all() and not over.ftc_engaged.any()
     assert survival["worse_with_ftc"] == 0
+    # both runs' isolation over the detected runs that both complete, from the rows
+    both = frame[frame.detected.astype(bool) & (frame.status == "completed")
+                 & (frame.status_ftc == "completed")]
+    assert survival["isolation_runs"] == len(both)
+    if len(both):
+        assert survival["isolation_accuracy_ftc"] == pytest.approx(
+            float(both.correct_isolation_ftc.astype(bool).mean()))
+    else:  # every nominal run here diverges: nothing to compare
+        assert survival["isolation_accuracy_ftc"] is None
+    # the reconfigured run's own diagnosis: each stuck rudder isolated to itself alone
+    assert stuck.correct_isolation_ftc.astype(bool).all()
+    assert (stuck.isolated_actuators_ftc == stuck.actuator.astype(str)).all()
 
 
 def test_campaign_ftc_options_are_validated(tmp_path):

@@ -177,6 +177,37 @@ def test_two_faults_on_two_actuators_are_both_isolated_and_estimated(two_fault_s
     assert alone.metrics(faults).correct_isolation is False
 
 
+def test_a_reconfigured_loop_finds_the_second_fault_the_winding_loop_hides(loop,
+                                                                             two_fault_scheme):
+    """After a large stuck flap the LQR winds the flap's command up and drives the vehicle
+    where the linear model is off: the first observer's unmatched injection stays well
+    above the threshold, so the step test of the nominal run sees no second fault, or
+    reads the loop's reaction as one on the other flap. Once fault-tolerant control holds
+    the vehicle without the flap (``steady_after``), a second fault is the change of that
+    injection: both faults are isolated; with the flap alone, no second fault is
+    reported."""
+    from smofdi.faults import Bias
+    from smofdi.ftc import FaultTolerantLoop
+
+    scheme, sim = two_fault_scheme
+    tolerant = FaultTolerantLoop.of(scheme, sim, loop.linear, lqr=loop.lqr)
+    for first, second in ((1, 4), (2, 3)):
+        faults = (Stuck(first, 5.0, math.inf, value=-0.02),
+                  Bias(second, 7.0, math.inf, value=0.006))
+        outcome = tolerant.run(Scenario(duration=10.0, dt=0.01, faults=faults))
+        assert outcome.engaged
+        assert outcome.nominal_diagnosis.isolated_actuators != (first, second)
+        d = outcome.diagnosis
+        assert d.isolated_actuators == (first, second)
+        assert 7.0 <= d.second.alarm.time <= 7.1
+        assert d.metrics(faults).correct_isolation
+        alone = tolerant.run(Scenario(duration=10.0, dt=0.01, faults=faults[:1]))
+        assert alone.engaged and alone.diagnosis.isolated_actuators == (first,)
+        # the change test would find the loop's reaction without the reconfiguration
+        winding = scheme.diagnose(alone.nominal, steady_after=6.5)
+        assert winding.second is not None
+
+
 def test_a_campaign_can_draw_a_second_fault():
     from smofdi.campaigns.config import campaign_from_dict
     from smofdi.campaigns.draws import draw_run, scenario_for

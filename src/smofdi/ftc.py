@@ -556,5 +556,8 @@ class FaultTolerantLoop:
             return FTCOutcome(nominal, nominal_diagnosis, nominal, nominal_diagnosis, None,
                               reason, self.settings)
         result = self.simulator.run(scenario, reconfiguration=rc)
-        return FTCOutcome(result, self.scheme.diagnose(result), nominal, nominal_diagnosis,
-                          rc, "", self.settings)
+        # the first isolation is the one the flight computer had when it reconfigured
+        acted_on = self.scheme.diagnose(until(nominal, rc.engage)).isolation
+        diagnosis = self.scheme.diagnose(result, steady_after=rc.engage + rc.transition,
+                                         isolation=acted_on)
+        return FTCOutcome(result, diagnosis, nominal, nominal_diagnosis, rc, "", self.settings)

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 import warnings
 from dataclasses import dataclass, field, replace
 
@@ -392,6 +393,8 @@ class FlightSchedule:
             kernel_array(np.einsum("k,kij->ij", w, self.K[v])), loop.C, loop.D, loop.bound)
 
 
+_LAST_WEIGHTS = threading.local()
+
 #: [s] the window ``[alarm - 1.5, alarm - 0.5]`` whose mean injection and output error (the
 #: blended model's mismatch with the plant: the trim table's and the linear models'
 #: interpolation, steady before the fault) the isolation and the estimate take off
@@ -440,9 +443,16 @@ class ScheduledScheme(FDIScheme):
         return self.simulator()
 
     def _weights(self, result):
-        """The blend's weights at each sample, as the flight computer held them."""
-        return self.flight.weights(result.scenario.trajectory,
-                                   self.flight.update_times(result.t))
+        """The blend's weights at each sample, as the flight computer held them (the last
+        run's kept per thread: a diagnosis asks for them twice)."""
+        last = getattr(_LAST_WEIGHTS, "value", None)
+        if last is not None and last[0] is result.t and last[1] is result.scenario \
+                and last[2] is self.flight:
+            return last[3]
+        weights = self.flight.weights(result.scenario.trajectory,
+                                      self.flight.update_times(result.t))
+        _LAST_WEIGHTS.value = (result.t, result.scenario, self.flight, weights)
+        return weights
 
     def residual_vector(self, result) -> np.ndarray:
         """The blended detector's ``nu - E2_eta g_hat_eta``: the per-vertex projection
@@ -463,10 +473,12 @@ class ScheduledScheme(FDIScheme):
         blended = np.einsum("tk,tkpq->tpq", weight, M[vertex])
         return nu - np.einsum("tpq,tq->tp", blended, nu)
 
-    def diagnose(self, result) -> Diagnosis:
+    def diagnose(self, result, steady_after: float | None = None, isolation=None
+                 ) -> Diagnosis:
         residual, threshold, alarms = self.alarms(result)
         if not alarms or not self.bank:
-            return self._diagnosis(result, residual, threshold, alarms)
+            return self._diagnosis(result, residual, threshold, alarms, steady_after,
+                                   isolation)
         vertex, weight = self._weights(result)
         k = min(int(np.searchsorted(result.t, alarms[0].time)), result.t.size - 1)
         local = self.local_scheme(vertex[k], weight[k])
@@ -483,7 +495,8 @@ class ScheduledScheme(FDIScheme):
                                              fault_estimate=nu @ design.W.T)
         _, u_op = self.flight.operating_point(result.scenario.trajectory, result.t)
         local_result = replace(result, observers=observers, u_trim=u_op[k], u_op_track=u_op)
-        return local._diagnosis(local_result, residual, threshold, alarms)
+        return local._diagnosis(local_result, residual, threshold, alarms, steady_after,
+                                isolation)
 
     def local_scheme(self, vertex, weight) -> FDIScheme:
         """The scheme frozen at one blend of the vertices (``vertex``, ``weight`` (4,)):

@@ -69,6 +69,10 @@ def ftc_columns(tolerant: FaultTolerantLoop, outcome, faults) -> dict:
         "status_ftc": outcome.result.status.value, "t_end_ftc": outcome.result.t_end,
         "survived_ftc": survived(outcome.result),
         "attitude_error_max_ftc": float(np.max(attitude_error(outcome.result)[1])),
+        # the diagnosis of the reconfigured run: the same first isolation, and a second
+        # fault looked for on the loop that no longer winds the first surface up
+        "isolated_actuators_ftc": ",".join(map(str, outcome.diagnosis.isolated_actuators)),
+        "correct_isolation_ftc": outcome.diagnosis.metrics(faults).correct_isolation,
     }
 
 

@@ -443,7 +443,12 @@ def _survival(summary: dict) -> str:
                if survival["survival_rate_feasible_ftc"] is not None else "–")
             + f" with it. Control engaged {number(after['median'], 2)} s after the alarm "
             f"(median); {survival['worse_with_ftc']} runs survive without it but not with it."
-            "</p>")
+            + (f" Isolated to exactly the faulty actuator(s): "
+               f"{100 * survival['isolation_accuracy']:.0f} % without fault-tolerant control, "
+               f"{100 * survival['isolation_accuracy_ftc']:.0f} % with it (the reconfigured "
+               f"run's diagnosis, over the {survival['isolation_runs']} detected runs both "
+               f"complete)." if survival.get("isolation_accuracy_ftc") is not None else "")
+            + "</p>")
     return lead + table(["fault", "actuator", "runs", "feasible", "survival",
                          "survival with FTC", "feasible, with FTC"], rows)
 

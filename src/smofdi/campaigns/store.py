@@ -51,10 +51,11 @@ _FLOATS = ("size", "onset", "size2", "onset2", "eta_amplitude", "mass_scale", "m
                                                                        for j in range(6))
 _BOOLS = ("detected", "false_alarm", "missed", "correct_isolation", "ambiguous_isolation",
           "kind_correct", "survived", "ftc_engaged", "ftc_feasible", "feasible_true",
-          "survived_ftc")
+          "survived_ftc", "correct_isolation_ftc")
 _INTS = ("run", "actuator", "actuator2", "noise_seed", "isolated_actuator")
 _STRINGS = ("kind", "kind2", "status", "message", "candidates", "estimate_kind",
-            "isolated_actuators", "ftc_mode", "ftc_actuators", "ftc_reason", "status_ftc")
+            "isolated_actuators", "ftc_mode", "ftc_actuators", "ftc_reason", "status_ftc",
+            "isolated_actuators_ftc")
 
 
 def chunk_ids(config: CampaignConfig, runs: int) -> list[tuple[int, range]]:
@@ -105,7 +106,9 @@ COLUMNS = ("run", "kind", "actuator", "size", "onset", "kind2", "actuator2", "si
            "survived", "attitude_error_max", "ftc_engaged", "ftc_engaged_at",
            "ftc_after_detection", "ftc_mode", "ftc_actuators", "ftc_feasible", "ftc_deficit",
            "ftc_reason", "feasible_true", "status_ftc", "t_end_ftc", "survived_ftc",
-           "attitude_error_max_ftc")
+           "attitude_error_max_ftc",
+           # the reconfigured run's diagnosis (a second fault looked for there)
+           "isolated_actuators_ftc", "correct_isolation_ftc")
 
 
 @functools.lru_cache(maxsize=1)

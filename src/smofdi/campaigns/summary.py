@@ -49,7 +49,10 @@ def survival_summary(frame: pd.DataFrame) -> dict | None:
     5 s, :func:`smofdi.ftc.survived`) of the faulty runs, without fault-tolerant control and,
     in a campaign with ``ftc = true``, with it: over all of them and over those whose true
     fault the attainable-moment check calls feasible; with the engagement's delay after
-    the alarm and the runs that survive without FTC but not with it."""
+    the alarm and the runs that survive without FTC but not with it; and the isolation
+    accuracy of both runs over the detected runs that both complete (the reconfigured run's
+    diagnosis looks for a second fault on a loop that no longer winds the first surface
+    up)."""
     if "survived" not in frame or not frame.survived.notna().any():
         return None
     flown = frame[(frame.status != "failed") & (frame.kind != "none")]
@@ -58,6 +61,13 @@ def survival_summary(frame: pd.DataFrame) -> dict | None:
         return out  # a campaign without fault-tolerant control
     feasible = flown[flag(flown.feasible_true)]
     engaged = flown[flag(flown.ftc_engaged)]
+    detected = flown[flag(flown.detected)]
+    isolated = {}
+    if "correct_isolation_ftc" in flown:  # both runs' isolation, over the same detected runs
+        both = detected[(detected.status == "completed") & (detected.status_ftc == "completed")]
+        isolated = {"isolation_accuracy": _rate(flag(both.correct_isolation)),
+                    "isolation_accuracy_ftc": _rate(flag(both.correct_isolation_ftc)),
+                    "isolation_runs": int(len(both))}
     after = engaged.ftc_after_detection.dropna()
     groups = []
     for (kind, actuator), group in flown.groupby(["kind", "actuator"]):
@@ -77,6 +87,7 @@ def survival_summary(frame: pd.DataFrame) -> dict | None:
         "engaged_after_detection": {"median": float(after.median()) if len(after) else None,
                                     "max": float(after.max()) if len(after) else None},
         "worse_with_ftc": int((flag(flown.survived) & ~flag(flown.survived_ftc)).sum()),
+        **isolated,
         "by_kind_actuator": groups,
     })
     return out

@@ -31,7 +31,7 @@ from .conditions import check_detectable, check_ranks, unobservable_modes
 from .lmi import LMISolution, solve_sliding_lmi
 
 __all__ = ["SMODesign", "design_smo", "UnknownInput", "parse_unknown_input", "DEFAULT_BOUNDS",
-           "feasible_alternatives", "check_bounds"]
+           "feasible_alternatives", "feasible_choices", "check_bounds"]
 
 #: Default bounds of eq. (24): tau >= ||g|| (fault), kappa >= ||eta|| (the paper's 0.01 sin t),
 #: Theta >= ||e1|| after the transient, rho0 the reaching margin.
@@ -291,10 +291,10 @@ def _unstable(zeros: np.ndarray, A: np.ndarray) -> np.ndarray:
     return zeros[zeros.real >= -tolerance]
 
 
-def feasible_alternatives(A, B, C, D, limit: int = 4) -> list[str]:
-    """Unknown-input choices (largest first) that meet the existence conditions."""
+def feasible_choices(A, B, C, D):
+    """Unknown-input choices (largest first) that meet the existence conditions, one by one
+    as they are checked."""
     m = B.shape[1]
-    found = []
     choices = [UnknownInput((), True)] + [UnknownInput(cols, unc) for size in range(m, 0, -1)
                                           for cols in itertools.combinations(range(1, m + 1), size)
                                           for unc in (True, False)]
@@ -309,10 +309,12 @@ def feasible_alternatives(A, B, C, D, limit: int = 4) -> list[str]:
         except ConditionError:
             continue
         if _unstable(zeros, A).size == 0:
-            found.append(choice.spec())
-        if len(found) >= limit:
-            break
-    return found
+            yield choice.spec()
+
+
+def feasible_alternatives(A, B, C, D, limit: int = 4) -> list[str]:
+    """Unknown-input choices (largest first) that meet the existence conditions."""
+    return list(itertools.islice(feasible_choices(A, B, C, D), limit))
 
 
 def check_bounds(bounds: dict | None) -> dict:

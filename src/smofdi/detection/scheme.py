@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..design.baselines import kalman, luenberger, unknown_input_observer
-from ..design.smo import SMODesign, design_smo, feasible_alternatives, parse_unknown_input
+from ..design.smo import SMODesign, design_smo, feasible_choices, parse_unknown_input
 from ..errors import LMIError
 from ..faults import ActuatorLimits
 from .decision import Alarm, Threshold, calibrate_threshold, command_activity, decide
@@ -399,11 +399,19 @@ class FDIScheme(_Thresholded):
         this scheme's observers."""
         return loop.simulator(observers=self.observers())
 
-    def diagnose(self, result) -> Diagnosis:
-        """Detect, isolate and estimate from one simulation result."""
-        return self._diagnosis(result, *self.alarms(result))
+    def diagnose(self, result, steady_after: float | None = None,
+                 isolation: Isolation | None = None) -> Diagnosis:
+        """Detect, isolate and estimate from one simulation result. For a run reconfigured
+        after its first fault: ``steady_after`` [s], from then on the loop no longer reacts
+        to that fault (the reconfiguration's end of transition), which
+        :meth:`second_fault` uses; ``isolation``, the first fault's isolation the
+        reconfiguration acted on (the samples after it belong to another loop)."""
+        return self._diagnosis(result, *self.alarms(result), steady_after=steady_after,
+                               known=isolation)
 
-    def _diagnosis(self, result, residual, threshold, alarms) -> Diagnosis:
+    def _diagnosis(self, result, residual, threshold, alarms,
+                   steady_after: float | None = None,
+                   known: Isolation | None = None) -> Diagnosis:
         """Isolate and estimate after the detector's ``alarms``."""
         s = self.settings
         t = result.t
@@ -411,14 +419,14 @@ class FDIScheme(_Thresholded):
         if alarms and self.bank:
             start = alarms[0].time
             results = {i: result.observers[d.name] for i, d in self.bank.items()}
-            isolation = isolate(t, results, self.bank, start, s.isolation_window,
-                                smoothing=self._smoothing)
+            isolation = known if known is not None else isolate(
+                t, results, self.bank, start, s.isolation_window, smoothing=self._smoothing)
             if isolation.actuator is not None:
                 i = isolation.actuator
                 end = min(start + s.estimation_window,
                           fault_window_end(t, residual, threshold, start, s.clear_time))
-                second = self.second_fault(result, i, start, threshold) if self.pairs \
-                    else None
+                second = self.second_fault(result, i, start, threshold, steady_after) \
+                    if self.pairs else None
                 if second is not None:
                     end = min(end, second.alarm.onset)
                 estimate, lost = self.estimate(result, i, start, end)
@@ -443,27 +451,37 @@ class FDIScheme(_Thresholded):
             return whitened(t, vector, s.window, self.threshold.scale)
         return evaluate(t, np.linalg.norm(vector, axis=1), s.evaluation, s.window)
 
-    def second_fault(self, result, first: int, start: float, threshold: np.ndarray
-                     ) -> SecondFault | None:
+    def second_fault(self, result, first: int, start: float, threshold: np.ndarray,
+                     steady_after: float | None = None) -> SecondFault | None:
         """A second fault after the first on actuator ``first``.
 
         The first's bank observer explains a fault on its own column, so its unmatched
         injection ``(I - E2 W) nu`` (evaluated as the detector's residual) is small while
         only that actuator has failed. It also grows when the loop, reacting to the first
-        fault, drives the healthy surfaces far from trim, where the linear model's B no
-        longer holds. So, from ``settings.second_arming`` after the first alarm (the loop's
-        reaction), a second alarm needs the evaluated residual above the detector's threshold
-        *and* :data:`SECOND_JUMP` times above its largest value over the preceding
-        ``window``-to-``2 window`` (a step, not the slow growth of a model error), for the
-        detector's persistence. The pair observer ``{first, j}`` that then leaves the least
-        unmatched injection over the isolation window isolates ``j`` (as
-        :func:`smofdi.detection.isolation.isolate` does for the single bank), and its column
-        ``j`` of ``g_hat`` gives the estimate."""
+        fault, drives the states and the healthy surfaces far from trim, where the linear
+        model no longer holds. So, from ``settings.second_arming`` after the first alarm (the
+        loop's reaction), a second alarm needs the evaluated residual above the detector's
+        threshold *and* :data:`SECOND_JUMP` times above its largest value over the preceding
+        ``lag`` to ``2 lag`` (``lag = 2 window``): a step, not the growth of a model error.
+
+        From ``steady_after`` on (a reconfigured loop that holds the vehicle without the
+        first surface, so the model error no longer moves), the level may stay high: there a
+        second alarm needs only the *change* of the unmatched injection, the vector less its
+        mean over ``lag`` to ``2 lag`` before, evaluated the same way, above the threshold.
+        (Without reconfiguration that test finds a second fault in 29 % of single stuck-flap
+        and stuck-rudder runs, from the loop's continuing reaction.)
+
+        The pair observer ``{first, j}`` that then leaves the least unmatched injection over
+        the isolation window isolates ``j`` (as :func:`smofdi.detection.isolation.isolate`
+        does for the single bank; with ``steady_after``, each pair's injection less its mean
+        over that earlier window before the alarm, the part of the model error it had already
+        taken up), and its column ``j`` of ``g_hat`` gives the estimate."""
         s = self.settings
         t = result.t
         design = self.bank[first]
         observer = result.observers[design.name]
-        evaluated = self._evaluated(t, unmatched_injection(observer, design))
+        unmatched = unmatched_injection(observer, design)
+        evaluated = self._evaluated(t, unmatched)
         pairs = {j: self.pairs[tuple(sorted((first, j)))] for j in self.bank
                  if j != first and tuple(sorted((first, j))) in self.pairs}
         if not pairs:
@@ -474,12 +492,24 @@ class FDIScheme(_Thresholded):
         before = range_max(evaluated, k0, k1)
         jump = evaluated > SECOND_JUMP * before
         stepped = np.where(jump & (t - 2.0 * lag >= start), threshold, np.inf)
+        steady = np.zeros(t.size, dtype=bool) if steady_after is None \
+            else t - 2.0 * lag >= max(steady_after, start)
+        if np.any(steady):
+            earlier = moving_mean(t, unmatched, lag)[np.clip(k1, 0, t.size - 1)]
+            evaluated = np.where(steady, self._evaluated(t, unmatched - earlier), evaluated)
+            stepped = np.where(steady, threshold, stepped)
         alarms = decide(t, evaluated, stepped, residual=f"{design.name}.unmatched",
                         arming_time=start + s.second_arming, persistence=s.persistence)
         if not alarms:
             return None
         alarm = alarms[0]
         results = {j: result.observers[d.name] for j, d in pairs.items()}
+        onset = min(int(np.searchsorted(t, alarm.onset)), t.size - 1)
+        window = (t >= alarm.onset - 2.0 * lag) & (t < alarm.onset - lag)
+        if steady[onset] and np.any(window):
+            for j, pair in pairs.items():
+                nu = results[j].nu - results[j].nu[window].mean(axis=0)
+                results[j] = replace(results[j], nu=nu, fault_estimate=nu @ pair.W.T)
         isolation = isolate(t, results, pairs, alarm.onset, s.isolation_window,
                             smoothing=self._smoothing)
         j = isolation.actuator
@@ -530,11 +560,15 @@ class ResidualDetector(_Thresholded):
 
 
 def _choose_detector_input(A, B, C, D) -> str:
-    options = feasible_alternatives(A, B, C, D, limit=64)
-    with_eta = [o for o in options if "uncertainty" in o]
-    if not with_eta and not options:
+    """The largest feasible unknown-input choice with ``eta``, else the largest one."""
+    first = None
+    for option in feasible_choices(A, B, C, D):
+        if "uncertainty" in option:
+            return option
+        first = first or option
+    if first is None:
         raise ValueError("no unknown-input choice meets the observer conditions")
-    return (with_eta or options)[0]
+    return first
 
 
 def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = None,

@@ -11,6 +11,7 @@ takes a stuck value given from the trim along a trajectory from this table.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -154,35 +155,49 @@ class TrimTable:
     model: HSVModel
     grid: EnvelopeGrid = DEFAULT_TRIM_GRID
     _points: dict = field(default_factory=dict, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+    _stacked: dict = field(default_factory=dict, repr=False)
 
     def point(self, k: int):
-        """The trim at vertex ``k`` (a TrimPoint) or why there is none (a string)."""
-        if k not in self._points:
-            self._points[k] = trim_or_reason(self.model, *self.grid.vertex(k), rebuild=False)[1]
-        return self._points[k]
+        """The trim at vertex ``k`` (a TrimPoint) or why there is none (a string); computed
+        once (a flight's threads wait for it rather than trim it twice)."""
+        point = self._points.get(k)
+        if point is None:
+            with self._lock:
+                point = self._points.get(k)
+                if point is None:
+                    point = trim_or_reason(self.model, *self.grid.vertex(k), rebuild=False)[1]
+                    self._points[k] = point
+                    if not isinstance(point, str):
+                        x, u, have = self._arrays(point.x.size, point.u.size)
+                        x[k], u[k] = point.x, point.u
+                        have[k] = True
+        return point
+
+    def _arrays(self, n: int, m: int):
+        """The computed trims stacked by vertex: ``x (V, n)``, ``u (V, m)`` and which are
+        there (filled under the lock)."""
+        if not self._stacked:
+            V = self.grid.size
+            self._stacked.update(x=np.zeros((V, n)), u=np.zeros((V, m)),
+                                 have=np.zeros(V, dtype=bool))
+        return self._stacked["x"], self._stacked["u"], self._stacked["have"]
 
     def operating_points(self, mach, altitude) -> tuple[np.ndarray, np.ndarray]:
         """``x_op (T, n)`` and ``u_op (T, m)`` at each ``(mach, altitude)``; ``ValueError``
         naming a needed vertex without a trim."""
         vertex, weight = self.grid.membership(mach, altitude)
-        needed = sorted(set(vertex[weight > 0].tolist()))
-        points = {}
-        for k in needed:
+        needed = np.unique(vertex[weight > 0])
+        have = self._stacked.get("have")
+        for k in (needed if have is None else needed[~have[needed]]).tolist():
             point = self.point(k)
             if isinstance(point, str):
                 m, h = self.grid.vertex(k)
                 raise ValueError(f"the trim table has no trim at Mach {m:g}, {h:.0f} m, which "
                                  f"the flight needs: {point}")
-            points[k] = point
-        first = points[needed[0]]  # the weights sum to one: some vertex is needed
-        n, m = first.x.size, first.u.size
-        xs, us = np.zeros((self.grid.size, n)), np.zeros((self.grid.size, m))
-        for k, point in points.items():
-            xs[k], us[k] = point.x, point.u
+        xs, us = self._stacked["x"], self._stacked["u"]
         return (np.einsum("tk,tki->ti", weight, xs[vertex]),
                 np.einsum("tk,tki->ti", weight, us[vertex]))
-
-
 
 
 _TABLES: dict = {}
