@@ -148,6 +148,39 @@ def test_run_metrics_on_known_cases():
     assert wrong_pair.correct_isolation is False and wrong_pair.ambiguous_isolation is False
 
 
+def test_the_second_fault_is_scored_from_its_own_estimate():
+    """The first fault (by onset) is scored from ``estimate``, the second from the estimate
+    the diagnosis holds for its actuator: its kind and its value against the fault's own
+    model (a bias's offset; an absolute stuck value less the trim)."""
+    from smofdi.detection.estimation import FaultEstimate
+    from smofdi.faults import Bias
+
+    trim = np.array([-0.05, -0.05, 0.01, -0.01])
+    first = Stuck(1, 5.0, math.inf, value=-0.02)
+    second = Bias(4, 7.0, math.inf, value=0.006)
+    stuck = FaultEstimate("stuck", 0.0, 0.0, -0.02, 1e-4, 100)
+    bias = FaultEstimate("bias", 1.0, 0.0, 0.0066, 1e-4, 100)
+    m = run_metrics([second, first], 5.02, isolated=1, candidates=(1, 4), estimate=stuck,
+                    trim_deflection=trim, estimates={1: stuck, 4: bias})
+    assert m.fault_actuator == 1 and m.correct_isolation and m.kind_correct
+    assert m.second_kind_correct and m.second_estimate_error == pytest.approx(0.0006)
+    assert m.second_estimate_relative_error == pytest.approx(0.1)
+    # another kind on the second surface, and a second surface the diagnosis did not
+    # estimate: not scored as right, and not scored at all
+    drift = FaultEstimate("drift", 1.0, 0.0, 0.006, 1e-4, 100)
+    assert run_metrics([first, second], 5.02, isolated=1, estimate=stuck,
+                       estimates={1: stuck, 4: drift}).second_kind_correct is False
+    unscored = run_metrics([first, second], 5.02, isolated=1, estimate=stuck,
+                           estimates={1: stuck, 3: bias})
+    assert unscored.second_kind_correct is None and unscored.second_estimate_error is None
+    # an absolute stuck value: compared as the surface's deviation from trim
+    absolute = Stuck(3, 7.0, math.inf, value=0.05, absolute=True)
+    held = FaultEstimate("stuck", 0.0, 0.0, 0.04, 1e-4, 100)
+    scored = run_metrics([first, absolute], 5.02, isolated=1, estimate=stuck,
+                         trim_deflection=trim, estimates={1: stuck, 3: held})
+    assert scored.second_estimate_error == pytest.approx(0.0, abs=1e-12)
+
+
 def test_stuck_values_are_scored_against_the_surface_position():
     """An absolute stuck value and a hard-over (stuck at the stop) are compared with the
     estimate as positions: the estimate is a deviation from trim, the truth converted by the

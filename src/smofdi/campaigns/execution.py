@@ -56,6 +56,7 @@ def ftc_columns(tolerant: FaultTolerantLoop, outcome, faults) -> dict:
     checked = rc if rc is not None else outcome.refused
     detected = outcome.nominal_diagnosis.detection_time
     truth = [tolerant.fault_feasibility(f, outcome.nominal.u_trim) for f in faults]
+    tolerated = outcome.diagnosis.metrics(faults)
     return {
         "ftc_engaged": rc is not None,
         "ftc_engaged_at": rc.engage if rc is not None else None,
@@ -72,7 +73,9 @@ def ftc_columns(tolerant: FaultTolerantLoop, outcome, faults) -> dict:
         # the diagnosis of the reconfigured run: the same first isolation, and a second
         # fault looked for on the loop that no longer winds the first surface up
         "isolated_actuators_ftc": ",".join(map(str, outcome.diagnosis.isolated_actuators)),
-        "correct_isolation_ftc": outcome.diagnosis.metrics(faults).correct_isolation,
+        "correct_isolation_ftc": tolerated.correct_isolation,
+        "kind_correct2_ftc": tolerated.second_kind_correct,
+        "estimate_relative_error2_ftc": tolerated.second_estimate_relative_error,
     }
 
 
@@ -127,6 +130,8 @@ def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
             lambda_hat=est.lam if est else None, offset_hat=est.offset if est else None,
             estimate_error=metrics.estimate_error,
             estimate_relative_error=metrics.estimate_relative_error,
+            kind_correct2=metrics.second_kind_correct,
+            estimate_relative_error2=metrics.second_estimate_relative_error,
             sliding_lost_fraction=diagnosis.sliding_lost_fraction,
             peak_before=peak_before, peak_after=peak_after)
     except Exception as exc:  # a failing run is recorded, the campaign goes on

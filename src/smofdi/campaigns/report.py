@@ -419,6 +419,10 @@ def _drill_down(frame: pd.DataFrame, config, threshold, decimals: int,
     return out
 
 
+def _percent(value) -> str:
+    return f"{100 * value:.0f} %" if value is not None else MISSING
+
+
 def _survival(summary: dict) -> str:
     survival = summary.get("survival")
     if not survival or "survival_rate_ftc" not in survival:
@@ -502,10 +506,23 @@ def write_report(frame: pd.DataFrame, summary: dict, folder: str | Path, config=
             section("isolation", "Isolation", _confusion_table(summary, names))]
     if summary.get("two_faults"):
         two = summary["two_faults"]
-        body.append(section("two-faults", "Two faults at once",
-                            f"<p>{two['runs']} runs with a second fault: both isolated in "
-                            f"{100 * two['both_isolated_rate']:.0f} %, the second found in "
-                            f"{100 * two['second_found_rate']:.0f} %.</p>"))
+        text = (f"{two['runs']} runs with a second fault: both isolated in "
+                f"{100 * two['both_isolated_rate']:.0f} %, the second found in "
+                f"{100 * two['second_found_rate']:.0f} %.")
+        for suffix, label in (("", "Where both are isolated"),
+                              ("_ftc", "With fault-tolerant control")):
+            if two.get(f"second_kind_rate{suffix}") is None:
+                continue
+            if suffix:
+                text += (f" {label}, both are isolated in "
+                         f"{100 * two['both_isolated_rate_ftc']:.0f} % and")
+            else:
+                text += f" {label},"
+            text += (f" the second fault's kind is right in "
+                     f"{100 * two[f'second_kind_rate{suffix}']:.0f} % and its value within "
+                     f"10 % in {_percent(two[f'second_within_10pct_rate{suffix}'])} (median "
+                     f"error {_percent(two[f'second_relative_error_median{suffix}'])}).")
+        body.append(section("two-faults", "Two faults at once", f"<p>{text}</p>"))
     survival = _survival(summary)
     if survival:
         body.append(section("survival", "Survival", survival))

@@ -47,11 +47,12 @@ _FLOATS = ("size", "onset", "size2", "onset2", "eta_amplitude", "mass_scale", "m
            "estimate_relative_error", "sliding_lost_fraction", "peak_before",
            "peak_after", "fault_signal_peak", "command_excursion", "attitude_error_max",
            "ftc_engaged_at", "ftc_after_detection",
-           "ftc_deficit", "t_end_ftc", "attitude_error_max_ftc") + tuple(f"x0_{j}"
+           "ftc_deficit", "t_end_ftc", "attitude_error_max_ftc", "estimate_relative_error2",
+           "estimate_relative_error2_ftc") + tuple(f"x0_{j}"
                                                                        for j in range(6))
 _BOOLS = ("detected", "false_alarm", "missed", "correct_isolation", "ambiguous_isolation",
           "kind_correct", "survived", "ftc_engaged", "ftc_feasible", "feasible_true",
-          "survived_ftc", "correct_isolation_ftc")
+          "survived_ftc", "correct_isolation_ftc", "kind_correct2", "kind_correct2_ftc")
 _INTS = ("run", "actuator", "actuator2", "noise_seed", "isolated_actuator")
 _STRINGS = ("kind", "kind2", "status", "message", "candidates", "estimate_kind",
             "isolated_actuators", "ftc_mode", "ftc_actuators", "ftc_reason", "status_ftc",
@@ -100,6 +101,8 @@ COLUMNS = ("run", "kind", "actuator", "size", "onset", "kind2", "actuator2", "si
            "correct_isolation", "ambiguous_isolation", "estimate_kind", "kind_correct",
            "lambda_hat", "offset_hat", "estimate_error", "estimate_relative_error",
            "sliding_lost_fraction", "peak_before", "peak_after",
+           # the second fault's estimate, when both are isolated
+           "kind_correct2", "estimate_relative_error2",
            # what the first fault did to its surface (smofdi.campaigns.execution.fault_signals)
            "fault_signal_peak", "command_excursion",
            # survival (smofdi.ftc.survived) and, with ftc = true, the run flown with FTC
@@ -108,7 +111,8 @@ COLUMNS = ("run", "kind", "actuator", "size", "onset", "kind2", "actuator2", "si
            "ftc_reason", "feasible_true", "status_ftc", "t_end_ftc", "survived_ftc",
            "attitude_error_max_ftc",
            # the reconfigured run's diagnosis (a second fault looked for there)
-           "isolated_actuators_ftc", "correct_isolation_ftc")
+           "isolated_actuators_ftc", "correct_isolation_ftc", "kind_correct2_ftc",
+           "estimate_relative_error2_ftc")
 
 
 @functools.lru_cache(maxsize=1)

@@ -93,6 +93,20 @@ def survival_summary(frame: pd.DataFrame) -> dict | None:
     return out
 
 
+def _second_estimates(rows: pd.DataFrame, suffix: str) -> dict:
+    """The second fault's estimate over ``rows`` (runs with both faults isolated): the
+    rate of the right kind, of a value within 10 %, and the median relative error."""
+    kind = rows.get(f"kind_correct2{suffix}")
+    error = rows.get(f"estimate_relative_error2{suffix}")
+    if kind is None or error is None:
+        return {}
+    error = error.dropna()
+    return {f"second_kind_rate{suffix}": _rate(flag(kind)) if len(rows) else None,
+            f"second_within_10pct_rate{suffix}": _rate(error <= 0.1) if len(error) else None,
+            f"second_relative_error_median{suffix}": float(error.median()) if len(error)
+            else None}
+
+
 def _count(series) -> tuple[int, int]:
     """(true, total) of a boolean column, missing values counted as false."""
     return int(flag(series).sum()), int(len(series))
@@ -195,7 +209,13 @@ def summarise_campaign(frame: pd.DataFrame, maneuver: str = "none", seed: int = 
         both = two.correct_isolation.fillna(False).astype(bool)
         found = two.isolated_actuators.fillna("").astype(str).str.count(",") >= 1
         two_faults = {"runs": int(len(two)), "both_isolated_rate": float(both.mean()),
-                      "second_found_rate": float(found.mean())}
+                      "second_found_rate": float(found.mean()),
+                      **_second_estimates(two[both], "")}
+        if "correct_isolation_ftc" in two and two.correct_isolation_ftc.notna().any():
+            tolerated = two[(two.status_ftc == "completed")
+                            & flag(two.correct_isolation_ftc)]
+            two_faults.update(both_isolated_rate_ftc=_rate(flag(two.correct_isolation_ftc)),
+                              **_second_estimates(tolerated, "_ftc"))
     top = headline(frame, seed)
     return {
         "runs": int(len(frame)),

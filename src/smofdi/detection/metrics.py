@@ -26,6 +26,9 @@ class RunMetrics:
     hard-over or bias fault (the same difference whether both are taken as deviations from
     trim or as absolute positions), ``|r_hat - r|`` [rad/s] for a drift;
     ``estimate_relative_error`` the same over ``|f|`` (stuck, hard-over, bias, drift).
+    ``second_kind_correct``, ``second_estimate_error``, ``second_estimate_relative_error``:
+    the same for the second fault (in onset order), when the run has one and the diagnosis
+    estimated its actuator.
     """
 
     faulty: bool
@@ -44,6 +47,9 @@ class RunMetrics:
     estimated_kind: str | None = None
     kind_correct: bool | None = None
     estimate_relative_error: float | None = None
+    second_kind_correct: bool | None = None
+    second_estimate_error: float | None = None
+    second_estimate_relative_error: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -74,13 +80,29 @@ def _estimated(fault, estimate) -> float:
     return estimate.offset
 
 
+def _scored(fault, estimate, trim_deflection, position_limit):
+    """``(kind_correct, error, relative error)`` of ``estimate`` against ``fault``."""
+    kind_correct = estimate.kind == EXPECTED_KIND.get(fault.kind)
+    u_trim = 0.0 if trim_deflection is None else float(trim_deflection[fault.actuator - 1])
+    truth = _truth(fault, u_trim, position_limit)
+    error = relative = None
+    if truth is not None:
+        value = _estimated(fault, estimate)
+        error = abs(value - truth) if math.isfinite(value) else math.inf
+        if fault.kind != "ploe" and truth != 0:
+            relative = error / abs(truth)
+    return kind_correct, error, relative
+
+
 def run_metrics(faults, alarm_time: float | None, isolated: int | None = None,
                 candidates: tuple[int, ...] = (), estimate=None, trim_deflection=None,
-                position_limit: float = ActuatorLimits().position) -> RunMetrics:
+                position_limit: float = ActuatorLimits().position, estimates=None
+                ) -> RunMetrics:
     """Score one run. ``faults`` are the scenario's faults; ``candidates`` the isolation's
     candidate set (default the isolated actuator alone); ``trim_deflection`` (m,) the trim
     deflections [rad] and ``position_limit`` the travel that absolute stuck values and
-    hard-overs are measured from."""
+    hard-overs are measured from; ``estimates`` the diagnosis' estimates by actuator (the
+    second fault's is scored from them)."""
     faults = tuple(faults)
     if not faults:
         return RunMetrics(False, None, None, None, alarm_time is not None, alarm_time, None,
@@ -97,18 +119,18 @@ def run_metrics(faults, alarm_time: float | None, isolated: int | None = None,
         correct = set(candidates) == truth_set
         ambiguous = not correct and truth_set < set(candidates)
     if detected and estimate is not None:
-        kind_correct = estimate.kind == EXPECTED_KIND.get(fault.kind)
-        u_trim = 0.0 if trim_deflection is None else float(trim_deflection[fault.actuator - 1])
-        truth = _truth(fault, u_trim, position_limit)
-        if truth is not None:
-            value = _estimated(fault, estimate)
-            error = abs(value - truth) if math.isfinite(value) else math.inf
-            if fault.kind != "ploe" and truth != 0:
-                relative = error / abs(truth)
+        kind_correct, error, relative = _scored(fault, estimate, trim_deflection,
+                                                position_limit)
+    second = (None, None, None)
+    later = sorted((f for f in faults if f is not fault), key=lambda f: f.start)
+    if detected and later and estimates and later[0].actuator in estimates \
+            and later[0].actuator != fault.actuator:
+        second = _scored(later[0], estimates[later[0].actuator], trim_deflection,
+                         position_limit)
     return RunMetrics(True, fault.kind, fault.actuator, fault.start, detected, alarm_time,
                       delay, early, not detected, isolated, correct, error, ambiguous,
                       estimate.kind if estimate is not None and detected else None,
-                      kind_correct, relative)
+                      kind_correct, relative, *second)
 
 
 def summarise(metrics) -> dict:

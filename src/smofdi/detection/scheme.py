@@ -183,7 +183,8 @@ class Diagnosis:
         candidates = self.isolated_actuators if self.second is not None else \
             (iso.candidates if iso else ())
         return run_metrics(faults, self.detection_time, iso.actuator if iso else None,
-                           candidates, self.estimate, self.trim_deflection, self.position_limit)
+                           candidates, self.estimate, self.trim_deflection, self.position_limit,
+                           estimates=self.estimates if self.second is not None else None)
 
     def to_dict(self, faults=()) -> dict:
         m = self.metrics(faults)
