@@ -214,9 +214,7 @@ def _size_rows(summary: dict, decimals: int, names: dict[int, str]
             str(r["runs"]), rate_text(p), interval_text(p, 100, decimals=0),
             number(r["delay_median"], decimals=decimals) if r["delay_median"] is not None
             else ("not detected" if r["detected"] == 0 and r["completed"] else MISSING),
-            f"{100 * r['isolation_accuracy']:.0f} %" if r["isolation_accuracy"] is not None
-            else MISSING,
-            f"{100 * r['kind_accuracy']:.0f} %" if r["kind_accuracy"] is not None else MISSING,
+            _percent(r["isolation_accuracy"]), _percent(r["kind_accuracy"]),
             f"{number(error, 2)}{error_unit}" if error is not None else MISSING,
             " ".join(r["notes"]) or "–"])
     return header, rows
@@ -423,6 +421,15 @@ def _percent(value) -> str:
     return f"{100 * value:.0f} %" if value is not None else MISSING
 
 
+def _second_estimate(two: dict, suffix: str) -> str:
+    """The second fault's estimate of the ``two_faults`` summary (``suffix`` ``_ftc``: of
+    the reconfigured runs)."""
+    return (f"the second fault's kind is right in {_percent(two[f'second_kind_rate{suffix}'])}"
+            f" and its value within 10 % in "
+            f"{_percent(two[f'second_within_10pct_rate{suffix}'])} (median error "
+            f"{_percent(two[f'second_relative_error_median{suffix}'])})")
+
+
 def _survival(summary: dict) -> str:
     survival = summary.get("survival")
     if not survival or "survival_rate_ftc" not in survival:
@@ -448,8 +455,8 @@ def _survival(summary: dict) -> str:
             + f" with it. Control engaged {number(after['median'], 2)} s after the alarm "
             f"(median); {survival['worse_with_ftc']} runs survive without it but not with it."
             + (f" Isolated to exactly the faulty actuator(s): "
-               f"{100 * survival['isolation_accuracy']:.0f} % without fault-tolerant control, "
-               f"{100 * survival['isolation_accuracy_ftc']:.0f} % with it (the reconfigured "
+               f"{_percent(survival['isolation_accuracy'])} without fault-tolerant control, "
+               f"{_percent(survival['isolation_accuracy_ftc'])} with it (the reconfigured "
                f"run's diagnosis, over the {survival['isolation_runs']} detected runs both "
                f"complete)." if survival.get("isolation_accuracy_ftc") is not None else "")
             + "</p>")
@@ -507,21 +514,14 @@ def write_report(frame: pd.DataFrame, summary: dict, folder: str | Path, config=
     if summary.get("two_faults"):
         two = summary["two_faults"]
         text = (f"{two['runs']} runs with a second fault: both isolated in "
-                f"{100 * two['both_isolated_rate']:.0f} %, the second found in "
-                f"{100 * two['second_found_rate']:.0f} %.")
-        for suffix, label in (("", "Where both are isolated"),
-                              ("_ftc", "With fault-tolerant control")):
-            if two.get(f"second_kind_rate{suffix}") is None:
-                continue
-            if suffix:
-                text += (f" {label}, both are isolated in "
-                         f"{100 * two['both_isolated_rate_ftc']:.0f} % and")
-            else:
-                text += f" {label},"
-            text += (f" the second fault's kind is right in "
-                     f"{100 * two[f'second_kind_rate{suffix}']:.0f} % and its value within "
-                     f"10 % in {_percent(two[f'second_within_10pct_rate{suffix}'])} (median "
-                     f"error {_percent(two[f'second_relative_error_median{suffix}'])}).")
+                f"{_percent(two['both_isolated_rate'])}, the second found in "
+                f"{_percent(two['second_found_rate'])}.")
+        if two.get("second_kind_rate") is not None:
+            text += f" Where both are isolated, {_second_estimate(two, '')}."
+        if two.get("second_kind_rate_ftc") is not None:
+            text += (f" With fault-tolerant control, both are isolated in "
+                     f"{_percent(two['both_isolated_rate_ftc'])} and "
+                     f"{_second_estimate(two, '_ftc')}.")
         body.append(section("two-faults", "Two faults at once", f"<p>{text}</p>"))
     survival = _survival(summary)
     if survival:

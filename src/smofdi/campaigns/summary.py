@@ -61,10 +61,10 @@ def survival_summary(frame: pd.DataFrame) -> dict | None:
         return out  # a campaign without fault-tolerant control
     feasible = flown[flag(flown.feasible_true)]
     engaged = flown[flag(flown.ftc_engaged)]
-    detected = flown[flag(flown.detected)]
     isolated = {}
     if "correct_isolation_ftc" in flown:  # both runs' isolation, over the same detected runs
-        both = detected[(detected.status == "completed") & (detected.status_ftc == "completed")]
+        both = flown[flag(flown.detected) & (flown.status == "completed")
+                     & (flown.status_ftc == "completed")]
         isolated = {"isolation_accuracy": _rate(flag(both.correct_isolation)),
                     "isolation_accuracy_ftc": _rate(flag(both.correct_isolation_ftc)),
                     "isolation_runs": int(len(both))}
@@ -101,8 +101,8 @@ def _second_estimates(rows: pd.DataFrame, suffix: str) -> dict:
     if kind is None or error is None:
         return {}
     error = error.dropna()
-    return {f"second_kind_rate{suffix}": _rate(flag(kind)) if len(rows) else None,
-            f"second_within_10pct_rate{suffix}": _rate(error <= 0.1) if len(error) else None,
+    return {f"second_kind_rate{suffix}": _rate(flag(kind)),
+            f"second_within_10pct_rate{suffix}": _rate(error <= 0.1),
             f"second_relative_error_median{suffix}": float(error.median()) if len(error)
             else None}
 

@@ -166,30 +166,24 @@ class TrimTable:
             with self._lock:
                 point = self._points.get(k)
                 if point is None:
-                    point = trim_or_reason(self.model, *self.grid.vertex(k), rebuild=False)[1]
-                    self._points[k] = point
-                    if not isinstance(point, str):
-                        x, u, have = self._arrays(point.x.size, point.u.size)
-                        x[k], u[k] = point.x, point.u
-                        have[k] = True
+                    point = self._points[k] = self._trim(k)
         return point
 
-    def _arrays(self, n: int, m: int):
-        """The computed trims stacked by vertex: ``x (V, n)``, ``u (V, m)`` and which are
-        there (filled under the lock)."""
-        if not self._stacked:
-            V = self.grid.size
-            self._stacked.update(x=np.zeros((V, n)), u=np.zeros((V, m)),
-                                 have=np.zeros(V, dtype=bool))
-        return self._stacked["x"], self._stacked["u"], self._stacked["have"]
+    def _trim(self, k: int):
+        """Trim vertex ``k`` and stack the trim by vertex for the blend (under the lock)."""
+        point = trim_or_reason(self.model, *self.grid.vertex(k), rebuild=False)[1]
+        if not isinstance(point, str):
+            if not self._stacked:
+                self._stacked.update(x=np.zeros((self.grid.size, point.x.size)),
+                                     u=np.zeros((self.grid.size, point.u.size)))
+            self._stacked["x"][k], self._stacked["u"][k] = point.x, point.u
+        return point
 
     def operating_points(self, mach, altitude) -> tuple[np.ndarray, np.ndarray]:
         """``x_op (T, n)`` and ``u_op (T, m)`` at each ``(mach, altitude)``; ``ValueError``
         naming a needed vertex without a trim."""
         vertex, weight = self.grid.membership(mach, altitude)
-        needed = np.unique(vertex[weight > 0])
-        have = self._stacked.get("have")
-        for k in (needed if have is None else needed[~have[needed]]).tolist():
+        for k in np.unique(vertex[weight > 0]).tolist():
             point = self.point(k)
             if isinstance(point, str):
                 m, h = self.grid.vertex(k)
