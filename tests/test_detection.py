@@ -257,7 +257,14 @@ def test_no_alarm_in_the_fault_free_paper_run(calibrated):
     assert not scheme.diagnose(result).detected
 
 
-def test_large_ploe_is_detected_and_excitation_makes_small_ploe_clear(calibrated, loop):
+@pytest.fixture(scope="module")
+def excited(calibrated, loop):
+    """The scheme calibrated on runs with the sines manoeuvre."""
+    return calibrated_scheme(loop, runs=30, rng=np.random.default_rng(303), maneuver="sines",
+                             scheme=calibrated[0])
+
+
+def test_large_ploe_is_detected_and_excitation_makes_small_ploe_clear(calibrated, excited):
     scheme, simulator = calibrated
     for lam in (0.2, 0.4):  # the paper's 80 % and 60 % PLOE on input 2
         fault = PLOE(2, 5.0, 10.0, effectiveness=lam)
@@ -268,8 +275,7 @@ def test_large_ploe_is_detected_and_excitation_makes_small_ploe_clear(calibrated
     small = PLOE(2, 5.0, 10.0, effectiveness=0.8)  # 20 % PLOE: u_c ~ 0 at the fault time
     quiet = scheme.diagnose(simulator.run(Scenario(duration=20.0, dt=0.01, faults=(small,),
                                                    initial_state=X0)))
-    excited, sim = calibrated_scheme(loop, runs=30, rng=np.random.default_rng(303),
-                                     maneuver="sines", scheme=scheme)
+    excited, sim = excited
     d = excited.diagnose(sim.run(Scenario(duration=20.0, dt=0.01, faults=(small,),
                                           initial_state=X0, maneuver="sines")))
     assert d.detected and d.isolation.actuator == 2
@@ -278,6 +284,34 @@ def test_large_ploe_is_detected_and_excitation_makes_small_ploe_clear(calibrated
     # without excitation the 20 % loss is seen late, if at all
     quiet_delay = quiet.metrics([small]).delay if quiet.detected else math.inf
     assert d.metrics([small]).delay < 0.2 < quiet_delay
+
+
+@pytest.mark.parametrize("actuator, lam", [(3, 0.2), (4, 0.5), (4, 0.2)])
+def test_a_ploe_is_estimated_over_the_whole_fault_window(excited, actuator, lam):
+    """A PLOE's effectiveness shows only as the command sweeps: over the first second of
+    the sines manoeuvre a rudder's 80 % PLOE looks stuck and its 50 % one unknown; over the
+    whole fault window (7 s) the kind is right and lambda within 0.05."""
+    scheme, simulator = excited
+    fault = PLOE(actuator, 5.0, 12.0, effectiveness=lam)
+    d = scheme.diagnose(simulator.run(Scenario(duration=12.0, dt=0.01, faults=(fault,),
+                                               initial_state=X0, maneuver="sines")))
+    assert d.detected and d.isolation.actuator == actuator
+    assert d.estimate.kind == "ploe" and d.estimate.samples > 1000
+    assert d.estimate.lam == pytest.approx(lam, abs=0.05)
+
+
+def test_a_stuck_surface_is_estimated_over_the_first_look(excited):
+    """After a stuck rudder the loop winds its command up; the first second's estimate
+    stands (over the whole window the kind comes out unknown)."""
+    scheme, simulator = excited
+    stuck = Stuck(3, 5.0, 12.0, value=-0.05)
+    result = simulator.run(Scenario(duration=12.0, dt=0.01, faults=(stuck,), initial_state=X0,
+                                    maneuver="sines"))
+    d = scheme.diagnose(result)
+    assert d.estimate.kind == "stuck" and d.estimate.samples < 300
+    assert d.estimate.offset == pytest.approx(-0.05, rel=0.1)
+    whole, _ = scheme.estimate(result, 3, d.detection_time, 12.0)
+    assert whole.kind == "unknown"
 
 
 def test_calibration_on_runs_shorter_than_the_arming_time_is_refused(calibrated):

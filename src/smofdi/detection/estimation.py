@@ -33,9 +33,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["FaultEstimate", "estimate_fault", "EVIDENCE", "KINDS", "RECONSTRUCTION_FLOOR",
-           "RECONSTRUCTION_RELATIVE"]
+           "RECONSTRUCTION_RELATIVE", "WHOLE_WINDOW_KINDS"]
 
 KINDS = ("stuck", "bias", "drift", "ploe")
+#: the kinds estimated over the whole fault window: a PLOE's effectiveness shows only as
+#: the command sweeps, and the surface still follows its command (scaled), so the loop
+#: leaves the vehicle oscillating about trim and the linear model's error averages out.
+#: The others shift the operating point (the loop offsets or winds up the command and the
+#: healthy surfaces take over), and the linear model's error grows as the vehicle settles
+WHOLE_WINDOW_KINDS = ("ploe",)
 #: how many times more residual every other kind must leave
 EVIDENCE = 2.0
 #: the residuals are compared beyond the noise of ``g_hat`` (estimated from its
@@ -59,7 +65,8 @@ class FaultEstimate:
     [rad/s], each with its standard error, for the chosen kind (``stuck``: ``lam = 0``;
     ``bias``, ``drift``: ``lam = 1``; ``ploe``: ``offset = 0``; ``unknown``: the free fit
     ``g_hat = (lam - 1) u_l + offset``); ``samples`` the points used; ``residuals`` the RMS
-    residual of each kind's fit [rad]."""
+    residual of each kind's fit, in units of the reconstruction's error model (the weights'
+    standard deviations: 1 where a model fits as well as that model says it can)."""
 
     kind: str
     lam: float

@@ -21,7 +21,7 @@ from ..design.smo import SMODesign, design_smo, feasible_choices, parse_unknown_
 from ..errors import LMIError
 from ..faults import ActuatorLimits
 from .decision import Alarm, Threshold, calibrate_threshold, command_activity, decide
-from .estimation import FaultEstimate, estimate_fault
+from .estimation import WHOLE_WINDOW_KINDS, FaultEstimate, estimate_fault
 from .isolation import Isolation, isolate
 from .metrics import RunMetrics, run_metrics
 from .residuals import (
@@ -68,11 +68,12 @@ class DetectorSettings:
     persistence : the threshold must be exceeded this long
     latch : keep the first alarm only
     isolation_window : after the alarm
-    estimation_window : after the alarm, at most (the window also ends where the fault
-        does, see :func:`fault_window_end`). 1 s: the linear model's reconstruction error
-        grows as the loop winds the faulty surface's command up and the vehicle leaves
-        trim (docs/model.md), and the loop's transient when a fault ends follows no fault
-        model; ``inf`` takes the whole fault window
+    estimation_window : the first look after the alarm (it also ends where the fault
+        does, see :func:`fault_window_end`). 1 s: after a stuck surface the linear model's
+        reconstruction error grows as the loop winds the surface's command up and the
+        vehicle leaves trim (docs/model.md). A PLOE is estimated over the whole fault
+        window (:data:`smofdi.detection.estimation.WHOLE_WINDOW_KINDS`,
+        :func:`window_estimate`); ``inf`` takes the whole fault window for every kind
     activity_window : RMS window of the command for the adaptive threshold
     second_arming : a second fault is looked for from this long after the first alarm
         (the loop's reaction to the first fault)
@@ -213,13 +214,46 @@ def sliding_held(design: SMODesign, observer, settings: DetectorSettings) -> np.
 
 
 def window_estimate(design: SMODesign, observer, result, actuator: int, column: int,
-                    start: float, end: float, settings: DetectorSettings
-                    ) -> tuple[FaultEstimate, float]:
+                    start: float, end: float, settings: DetectorSettings,
+                    whole: float | None = None) -> tuple[FaultEstimate, float]:
     """The estimate of ``actuator`` (column ``column`` of ``design``'s unknown input) over
     ``[start, end]``, without the samples in which the sliding was lost, and the fraction
     of the window they make. The kind comes from the steady-state reconstruction (smooth),
     its parameters from the interval-exact one (:meth:`SMODesign.equivalent_input` with the
-    times, which does not lag a ramp), both over the window only."""
+    times, which does not lag a ramp), both over the window only.
+
+    ``whole`` (> ``end``), the fault window's end: the estimate over ``[start, whole]``
+    replaces the first look's where it finds a kind of
+    :data:`~smofdi.detection.estimation.WHOLE_WINDOW_KINDS` (a PLOE), unless the first
+    look finds it too with a smaller residual (without a manoeuvre a flap's PLOE shows in
+    the first second's transient, and the later samples, near trim, add only model
+    error: the median error of lambda was 0.010 over the whole window, 0.002 over the
+    first look, in the ``paper`` campaign). A PLOE's
+    effectiveness shows only as the command sweeps, and the sines manoeuvre's slowest
+    component takes 4.3 s: over the first second alone a rudder's ``lambda_hat`` is off by
+    up to 0.2 and its PLOE is called stuck or unknown. The surface still follows its
+    command, so the loop keeps the vehicle oscillating about trim and the linear model's
+    error averages out over the window. After a stuck, biased or drifting surface the loop
+    settles elsewhere (it winds the command up or offsets it, and the healthy surfaces take
+    over), the linear model's error grows as it does, and the first look decides: over the
+    whole window 61 % of the stuck faults of 0.02 to 0.1 rad are called drift or unknown,
+    and a 0.1 rad rudder bias comes out 13 % low instead of 7 %."""
+    first = _window_estimate(design, observer, result, actuator, column, start, end, settings)
+    if whole is None or not whole > end:
+        return first
+    longer = _window_estimate(design, observer, result, actuator, column, start, whole,
+                              settings)
+    kind = longer[0].kind
+    if kind not in WHOLE_WINDOW_KINDS:
+        return first
+    # the same kind over both: the window its model fits better (against the error model)
+    same = first[0].kind == kind and first[0].residuals[kind] <= longer[0].residuals[kind]
+    return first if same else longer
+
+
+def _window_estimate(design: SMODesign, observer, result, actuator: int, column: int,
+                     start: float, end: float, settings: DetectorSettings
+                     ) -> tuple[FaultEstimate, float]:
     t = result.t
     inside = (t >= start) & (t <= end)
     use = inside & sliding_held(design, observer, settings)
@@ -424,13 +458,13 @@ class FDIScheme(_Thresholded):
                 t, results, self.bank, start, s.isolation_window, smoothing=self._smoothing)
             if isolation.actuator is not None:
                 i = isolation.actuator
-                end = min(start + s.estimation_window,
-                          fault_window_end(t, residual, threshold, start, s.clear_time))
+                whole = fault_window_end(t, residual, threshold, start, s.clear_time)
                 second = self.second_fault(result, i, start, threshold, steady_after) \
                     if self.pairs else None
                 if second is not None:
-                    end = min(end, second.alarm.onset)
-                estimate, lost = self.estimate(result, i, start, end)
+                    whole = min(whole, second.alarm.onset)
+                estimate, lost = self.estimate(result, i, start,
+                                               min(start + s.estimation_window, whole), whole)
         return Diagnosis(t, residual, threshold, alarms, isolation, estimate,
                          self.without_observer, lost, result.u_trim, self.position_limit,
                          second)
@@ -527,13 +561,14 @@ class FDIScheme(_Thresholded):
         design = self.bank[actuator]
         return sliding_held(design, result.observers[design.name], self.settings)
 
-    def estimate(self, result, actuator: int, start: float, end: float
-                 ) -> tuple[FaultEstimate, float]:
-        """The fault estimate of ``actuator`` over ``[start, end]`` from its bank observer
-        (:func:`window_estimate`) and the fraction of the window without sliding."""
+    def estimate(self, result, actuator: int, start: float, end: float,
+                 whole: float | None = None) -> tuple[FaultEstimate, float]:
+        """The fault estimate of ``actuator`` over ``[start, end]`` (or ``[start, whole]``,
+        see :func:`window_estimate`) from its bank observer and the fraction of the window
+        without sliding."""
         design = self.bank[actuator]
         return window_estimate(design, result.observers[design.name], result, actuator, 0,
-                               start, end, self.settings)
+                               start, end, self.settings, whole)
 
 
 @dataclass(frozen=True)
