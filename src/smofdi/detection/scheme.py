@@ -238,40 +238,43 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
     over), the linear model's error grows as it does, and the first look decides: over the
     whole window 61 % of the stuck faults of 0.02 to 0.1 rad are called drift or unknown,
     and a 0.1 rad rudder bias comes out 13 % low instead of 7 %."""
-    first = _window_estimate(design, observer, result, actuator, column, start, end, settings)
-    if whole is None or not whole > end:
+    longest = whole if whole is not None and whole > end else end
+    t = result.t
+    held = sliding_held(design, observer, settings)
+    inside = (t >= start) & (t <= longest)
+    rows = np.flatnonzero(inside & held)
+    rows = rows[rows < t.size - 1]  # the interval relation needs the next sample
+    steady = exact = None
+    if rows.size:  # the reconstruction over the longest window; the first look is its head
+        span = slice(rows[0], rows[-1] + 2)
+        nu, e_y = observer.nu[span], observer.e_y[span]
+        local = rows - rows[0]
+        steady = design.equivalent_input(nu, e_y)[local, column]
+        exact = design.equivalent_input(nu, e_y, t[span])[local, column]
+    track = result.u_op_track
+
+    def over(stop: float) -> tuple[FaultEstimate, float]:
+        window = inside & (t <= stop)
+        lost = float(1.0 - np.count_nonzero(window & held) / max(np.count_nonzero(window), 1))
+        n = int(np.count_nonzero(t[rows] <= stop))
+        if n == 0:
+            return estimate_fault(np.zeros(0), np.zeros(0)), lost
+        used = rows[:n]
+        motion = (None if track is None
+                  else track[used, actuator - 1] - track[used[0], actuator - 1])
+        return estimate_fault(steady[:n], result.u_c[used, actuator - 1], t[used],
+                              values=exact[:n], motion=motion), lost
+
+    first = over(end)
+    if longest == end:
         return first
-    longer = _window_estimate(design, observer, result, actuator, column, start, whole,
-                              settings)
+    longer = over(longest)
     kind = longer[0].kind
     if kind not in WHOLE_WINDOW_KINDS:
         return first
     # the same kind over both: the window its model fits better (against the error model)
     same = first[0].kind == kind and first[0].residuals[kind] <= longer[0].residuals[kind]
     return first if same else longer
-
-
-def _window_estimate(design: SMODesign, observer, result, actuator: int, column: int,
-                     start: float, end: float, settings: DetectorSettings
-                     ) -> tuple[FaultEstimate, float]:
-    t = result.t
-    inside = (t >= start) & (t <= end)
-    use = inside & sliding_held(design, observer, settings)
-    lost = float(1.0 - np.count_nonzero(use) / max(np.count_nonzero(inside), 1))
-    rows = np.flatnonzero(use)
-    rows = rows[rows < t.size - 1]  # the interval relation needs the next sample
-    if rows.size == 0:
-        return estimate_fault(np.zeros(0), np.zeros(0)), lost
-    span = slice(rows[0], rows[-1] + 2)
-    nu, e_y = observer.nu[span], observer.e_y[span]
-    local = rows - rows[0]
-    steady = design.equivalent_input(nu, e_y)[local, column]
-    exact = design.equivalent_input(nu, e_y, t[span])[local, column]
-    track = result.u_op_track
-    motion = (None if track is None
-              else track[rows, actuator - 1] - track[rows[0], actuator - 1])
-    return estimate_fault(steady, result.u_c[rows, actuator - 1], t[rows], values=exact,
-                          motion=motion), lost
 
 
 #: a second fault's alarm needs the first's observer's unmatched residual to step up this
