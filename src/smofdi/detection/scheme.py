@@ -21,7 +21,7 @@ from ..design.smo import SMODesign, design_smo, feasible_choices, parse_unknown_
 from ..errors import LMIError
 from ..faults import ActuatorLimits
 from .decision import Alarm, Threshold, calibrate_threshold, command_activity, decide
-from .estimation import WHOLE_WINDOW_KINDS, FaultEstimate, estimate_fault
+from .estimation import EVIDENCE, WHOLE_WINDOW_KINDS, FaultEstimate, estimate_fault
 from .isolation import Isolation, isolate
 from .metrics import RunMetrics, run_metrics
 from .residuals import (
@@ -225,7 +225,8 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
     ``whole`` (> ``end``), the fault window's end: the estimate over ``[start, whole]``
     replaces the first look's where it finds a kind of
     :data:`~smofdi.detection.estimation.WHOLE_WINDOW_KINDS` (a PLOE), unless the first
-    look finds it too with a smaller residual (without a manoeuvre a flap's PLOE shows in
+    look finds it too with :data:`~smofdi.detection.estimation.EVIDENCE` times less
+    residual (without a manoeuvre a flap's PLOE shows in
     the first second's transient, and the later samples, near trim, add only model
     error: the median error of lambda was 0.010 over the whole window, 0.002 over the
     first look, in the ``paper`` campaign). A PLOE's
@@ -272,8 +273,11 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
     kind = longer[0].kind
     if kind not in WHOLE_WINDOW_KINDS:
         return first
-    # the same kind over both: the window its model fits better (against the error model)
-    same = first[0].kind == kind and first[0].residuals[kind] <= longer[0].residuals[kind]
+    # the same kind over both: the first look only where its model fits EVIDENCE-fold
+    # better (against the error model; under noise both leave the noise, and more samples
+    # win)
+    same = (first[0].kind == kind
+            and EVIDENCE * first[0].residuals[kind] <= longer[0].residuals[kind])
     return first if same else longer
 
 
