@@ -15,6 +15,7 @@ from smofdi.detection import (
     summarise,
 )
 from smofdi.detection.calibration import calibrated_scheme, random_initial_state
+from smofdi.detection.isolation import isolate
 from smofdi.detection.residuals import low_pass, moving_mean, whitened
 from smofdi.faults import PLOE, Stuck
 from smofdi.simulation import Scenario
@@ -298,6 +299,24 @@ def test_a_ploe_is_estimated_over_the_whole_fault_window(excited, actuator, lam)
     assert d.detected and d.isolation.actuator == actuator
     assert d.estimate.kind == "ploe" and d.estimate.samples > 1000
     assert d.estimate.lam == pytest.approx(lam, abs=0.05)
+
+
+@pytest.mark.parametrize("actuator", [3, 4])
+def test_a_small_rudder_ploe_is_isolated_to_exactly_its_input(excited, actuator):
+    """A 20 % rudder PLOE under the sines: over the half second after the alarm the flap on
+    the same side explains the injection nearly as well (candidates {1, 3} or {2, 4}); over
+    the whole fault window only the rudder does, and its PLOE is estimated."""
+    scheme, simulator = excited
+    fault = PLOE(actuator, 5.0, 12.0, effectiveness=0.8)
+    result = simulator.run(Scenario(duration=12.0, dt=0.01, faults=(fault,), initial_state=X0,
+                                    maneuver="sines"))
+    d = scheme.diagnose(result)
+    first = isolate(result.t, {i: result.observers[o.name] for i, o in scheme.bank.items()},
+                    scheme.bank, d.detection_time, scheme.settings.isolation_window)
+    assert len(first.candidates) == 2 and first.actuator == actuator
+    assert d.isolation.actuator == actuator and d.isolation.candidates == (actuator,)
+    assert d.metrics([fault]).correct_isolation and not d.metrics([fault]).ambiguous_isolation
+    assert d.estimate.kind == "ploe" and d.estimate.lam == pytest.approx(0.8, abs=0.05)
 
 
 def test_a_stuck_surface_is_estimated_over_the_first_look(excited):

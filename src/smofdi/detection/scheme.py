@@ -470,6 +470,15 @@ class FDIScheme(_Thresholded):
                     if self.pairs else None
                 if second is not None:
                     whole = min(whole, second.alarm.onset)
+                if known is None and len(isolation.candidates) > 1 and \
+                        whole > start + s.isolation_window:
+                    # ambiguous over the isolation window: a small PLOE's signal shows only
+                    # as the command sweeps, so the whole fault window may settle it (the
+                    # isolated actuator stays; only the candidates and confidence follow)
+                    longer = isolate(t, results, self.bank, start, whole - start,
+                                     smoothing=self._smoothing)
+                    if longer.actuator == i:
+                        isolation = longer
                 estimate, lost = self.estimate(result, i, start,
                                                min(start + s.estimation_window, whole), whole)
         return Diagnosis(t, residual, threshold, alarms, isolation, estimate,
