@@ -223,22 +223,24 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
     times, which does not lag a ramp), both over the window only.
 
     ``whole`` (> ``end``), the fault window's end: the estimate over ``[start, whole]``
-    replaces the first look's where it finds a kind of
-    :data:`~smofdi.detection.estimation.WHOLE_WINDOW_KINDS` (a PLOE), unless the first
-    look finds it too with :data:`~smofdi.detection.estimation.EVIDENCE` times less
-    residual (without a manoeuvre a flap's PLOE shows in
-    the first second's transient, and the later samples, near trim, add only model
-    error: the median error of lambda was 0.010 over the whole window, 0.002 over the
-    first look, in the ``paper`` campaign). A PLOE's
-    effectiveness shows only as the command sweeps, and the sines manoeuvre's slowest
-    component takes 4.3 s: over the first second alone a rudder's ``lambda_hat`` is off by
-    up to 0.2 and its PLOE is called stuck or unknown. The surface still follows its
-    command, so the loop keeps the vehicle oscillating about trim and the linear model's
-    error averages out over the window. After a stuck, biased or drifting surface the loop
-    settles elsewhere (it winds the command up or offsets it, and the healthy surfaces take
-    over), the linear model's error grows as it does, and the first look decides: over the
-    whole window 61 % of the stuck faults of 0.02 to 0.1 rad are called drift or unknown,
-    and a 0.1 rad rudder bias comes out 13 % low instead of 7 %."""
+    replaces this first look's where it finds a kind of
+    :data:`~smofdi.detection.estimation.WHOLE_WINDOW_KINDS` (a PLOE), unless the first look
+    finds it too and leaves :data:`~smofdi.detection.estimation.EVIDENCE` times less
+    residual.
+
+    * A PLOE's effectiveness shows only as the command sweeps (the sines manoeuvre's
+      slowest component takes 4.3 s): over the first second alone a rudder's
+      ``lambda_hat`` was off by up to 0.25 and its PLOE called stuck or unknown. The
+      surface still follows its command, so the vehicle oscillates about trim and the
+      linear model's error averages out over the window.
+    * Without a manoeuvre a flap's PLOE shows in the first second's transient, and the
+      later samples near trim add only model error (median error of lambda 0.002 over the
+      first look, 0.010 over the whole window, in the ``paper`` campaign): the exception.
+    * After a stuck, biased or drifting surface the loop settles elsewhere (it winds the
+      command up or offsets it, and the healthy surfaces take over), and the linear model's
+      error grows as it does: over the whole window 61 % of the stuck faults of 0.02 to
+      0.1 rad came out drift or unknown, and a 0.1 rad rudder bias 13 % low instead of
+      7 %. The first look decides."""
     longest = whole if whole is not None and whole > end else end
     t = result.t
     held = sliding_held(design, observer, settings)
