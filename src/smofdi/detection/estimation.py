@@ -94,7 +94,14 @@ def _fit(X: np.ndarray, y: np.ndarray, w: np.ndarray):
     AR(1) effective sample size of the residuals."""
     n, k = X.shape
     X, y = X * w[:, None], y * w
-    theta, *_ = np.linalg.lstsq(X, y, rcond=None)
+    if k == 1:  # one regressor (every kind but drift and the free fit): in closed form
+        x = X[:, 0]
+        xx = float(x @ x)
+        theta = np.array([float(x @ y) / xx if xx > 0 else 0.0])
+        gram_inverse = np.array([1.0 / xx if xx > 0 else np.inf])
+    else:
+        theta, *_ = np.linalg.lstsq(X, y, rcond=None)
+        gram_inverse = None
     residual = y - X @ theta
     rss = float(residual @ residual)
     r1 = 0.0
@@ -103,7 +110,9 @@ def _fit(X: np.ndarray, y: np.ndarray, w: np.ndarray):
     effective = max(n * (1.0 - r1) / (1.0 + r1), k + 1.0)
     s2 = rss / max(effective - k, 1.0)
     try:
-        std = np.sqrt(np.maximum(np.diag(np.linalg.inv(X.T @ X)) * s2 * n / effective, 0.0))
+        if gram_inverse is None:
+            gram_inverse = np.diag(np.linalg.inv(X.T @ X))
+        std = np.sqrt(np.maximum(gram_inverse * s2 * n / effective, 0.0))
     except np.linalg.LinAlgError:
         std = np.full(k, np.inf)
     return theta, std, math.sqrt(rss / max(n, 1))
