@@ -15,6 +15,7 @@ from smofdi.detection import (
     summarise,
 )
 from smofdi.detection.calibration import calibrated_scheme, random_initial_state
+from smofdi.detection.estimation import ploe_extent
 from smofdi.detection.isolation import isolate
 from smofdi.detection.residuals import low_pass, moving_mean, whitened
 from smofdi.faults import PLOE, Stuck
@@ -105,6 +106,22 @@ def test_estimation_recovers_lambda_and_offset(lam, offset, kind):
     assert abs(estimate.lam - lam) <= 4 * estimate.lam_std + 1e-12
     assert abs(estimate.offset - offset) <= 4 * estimate.offset_std + 1e-12
     assert estimate.lam_std < 0.01
+
+
+def test_the_extent_of_a_ploe_that_ends_is_where_its_model_stops_explaining():
+    """g_hat = (lambda - 1) u_l up to sample 700 of 1000, then zero (the fault has gone)
+    while the command goes on: the two-segment model's best split is at 700 (within the
+    noise's few samples); a PLOE to the end spans everything; a flat reconstruction (no
+    PLOE in any prefix) gives all the samples."""
+    rng = np.random.default_rng(8)
+    t = np.linspace(0.0, 10.0, 1000)
+    u = 0.01 * np.sin(2.0 * np.pi * 0.31 * t) + 0.005 * np.sin(2.0 * np.pi * 0.73 * t)
+    g = -0.5 * u + rng.normal(0.0, 2e-4, t.size)
+    ended = np.where(np.arange(t.size) < 700, g, rng.normal(0.0, 2e-4, t.size))
+    assert abs(ploe_extent(ended, u) - 700) <= 15
+    assert ploe_extent(g, u) >= 990
+    assert ploe_extent(np.zeros(t.size), u) == t.size
+    assert ploe_extent(+0.5 * u, u) == t.size  # lambda > 1: no PLOE
 
 
 def test_estimation_refuses_to_separate_lambda_from_a_flat_command():

@@ -11,7 +11,7 @@ from smofdi.design.baselines import luenberger
 from smofdi.design.lqr import design_lqr
 from smofdi.design.smo import design_smo
 from smofdi.detection.calibration import calibrated_scheme, calibration_scenarios
-from smofdi.detection.scheme import build_scheme
+from smofdi.detection.scheme import build_scheme, fault_window_end
 from smofdi.faults import PLOE, Stuck
 from smofdi.observers import boundary_layer, discretise, layer_radius
 from smofdi.paper.section4 import CASES, PAPER_INITIAL_STATE
@@ -248,6 +248,24 @@ def test_ploe_detected_under_noise_with_the_sines_manoeuvre(noisy_schemes, lam, 
     diagnosis = scheme.diagnose(simulator.run(scenario))
     assert diagnosis.detected and 5.0 <= diagnosis.detection_time <= 5.0 + within
     assert diagnosis.isolation.actuator == 2
+
+
+def test_a_noisy_ploe_is_estimated_past_its_early_cleared_window(noisy_schemes):
+    """A rudder's 35 % PLOE under noise and the sines: the detector's residual, which
+    follows the command, stays below its threshold for a second 0.3 s after the alarm,
+    so the fault window by the clear rule closes there; the reconstruction still follows
+    (lambda - 1) u to the end (ploe_extent), and the estimate spans it."""
+    sensors, schemes = noisy_schemes
+    scheme, simulator = schemes["sines"]
+    scenario = Scenario(duration=12.0, dt=0.01, sensors=sensors, seed=31, maneuver="sines",
+                        faults=(PLOE(3, 5.0, 12.0, effectiveness=0.65),))
+    d = scheme.diagnose(simulator.run(scenario))
+    assert d.detected and d.isolation.actuator == 3
+    cleared = fault_window_end(d.t, d.residual, d.threshold, d.detection_time,
+                               scheme.settings.clear_time)
+    assert cleared - d.detection_time < 0.5
+    assert d.estimate.kind == "ploe" and d.estimate.samples > 500
+    assert d.estimate.lam == pytest.approx(0.65, abs=0.05)
 
 
 # ------------------------------------------------------------------ unmeasured states

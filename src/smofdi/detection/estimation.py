@@ -32,7 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["FaultEstimate", "estimate_fault", "EVIDENCE", "KINDS", "RECONSTRUCTION_FLOOR",
+__all__ = ["FaultEstimate", "estimate_fault", "ploe_extent", "EVIDENCE", "KINDS",
+           "RECONSTRUCTION_FLOOR",
            "RECONSTRUCTION_RELATIVE", "WHOLE_WINDOW_KINDS"]
 
 KINDS = ("stuck", "bias", "drift", "ploe")
@@ -86,6 +87,25 @@ class FaultEstimate:
                 "drift_rate_std": self.rate_std if self.kind == "drift" else None,
                 "samples": self.samples,
                 "residuals": dict(self.residuals)}
+
+
+def ploe_extent(g_hat: np.ndarray, u_l: np.ndarray) -> int:
+    """How many leading samples a PLOE that may have ended spans: the prefix over which
+    ``g_hat = (lambda - 1) u_l`` explains the most, ``(sum g u)^2 / sum u^2`` (the samples
+    after it are taken as healthy, ``g_hat = 0``: the two-segment model with the least
+    residual), among the prefixes with ``MIN_EFFECTIVENESS <= lambda_hat < 1``; all the
+    samples when none has."""
+    g_hat = np.asarray(g_hat, float)
+    u_l = np.asarray(u_l, float)
+    gu = np.cumsum(g_hat * u_l)
+    uu = np.cumsum(u_l * u_l)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = gu / uu
+        explained = np.where((uu > 0) & (slope >= MIN_EFFECTIVENESS - 1.0) & (slope < 0.0),
+                             gu * gu / uu, -np.inf)
+    if g_hat.size == 0 or not np.any(np.isfinite(explained)):
+        return int(g_hat.size)
+    return int(np.argmax(explained)) + 1
 
 
 def _fit(X: np.ndarray, y: np.ndarray, w: np.ndarray):

@@ -21,7 +21,13 @@ from ..design.smo import SMODesign, design_smo, feasible_choices, parse_unknown_
 from ..errors import LMIError
 from ..faults import ActuatorLimits
 from .decision import Alarm, Threshold, calibrate_threshold, command_activity, decide
-from .estimation import EVIDENCE, WHOLE_WINDOW_KINDS, FaultEstimate, estimate_fault
+from .estimation import (
+    EVIDENCE,
+    WHOLE_WINDOW_KINDS,
+    FaultEstimate,
+    estimate_fault,
+    ploe_extent,
+)
 from .isolation import Isolation, isolate
 from .metrics import RunMetrics, run_metrics
 from .residuals import (
@@ -215,15 +221,17 @@ def sliding_held(design: SMODesign, observer, settings: DetectorSettings) -> np.
 
 def window_estimate(design: SMODesign, observer, result, actuator: int, column: int,
                     start: float, end: float, settings: DetectorSettings,
-                    whole: float | None = None) -> tuple[FaultEstimate, float]:
+                    whole: float | None = None, limit: float | None = None
+                    ) -> tuple[FaultEstimate, float]:
     """The estimate of ``actuator`` (column ``column`` of ``design``'s unknown input) over
     ``[start, end]``, without the samples in which the sliding was lost, and the fraction
     of the window they make. The kind comes from the steady-state reconstruction (smooth),
     its parameters from the interval-exact one (:meth:`SMODesign.equivalent_input` with the
     times, which does not lag a ramp), both over the window only.
 
-    ``whole`` (> ``end``), the fault window's end: the estimate over ``[start, whole]``
-    replaces this first look's where it finds a kind of
+    ``whole`` (> ``end``), the fault window's end, and ``limit`` (default ``whole``), the
+    latest it may be (the record's end or a second fault's onset): the estimate over
+    ``[start, whole']`` replaces this first look's where it finds a kind of
     :data:`~smofdi.detection.estimation.WHOLE_WINDOW_KINDS` (a PLOE), unless the first look
     finds it too and leaves :data:`~smofdi.detection.estimation.EVIDENCE` times less
     residual.
@@ -240,8 +248,17 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
       command up or offsets it, and the healthy surfaces take over), and the linear model's
       error grows as it does: over the whole window 61 % of the stuck faults of 0.02 to
       0.1 rad came out drift or unknown, and a 0.1 rad rudder bias 13 % low instead of
-      7 %. The first look decides."""
-    longest = whole if whole is not None and whole > end else end
+      7 %. The first look decides.
+
+    ``whole'`` is ``whole`` or, where later, the end of :func:`ploe_extent` over
+    ``[start, limit]``. The fault window ends where the detector's residual has stayed
+    below its threshold for ``clear_time``, and a PLOE's residual follows the command:
+    under noise it left 46 of 169 detected PLOEs (the noisy ``sizes-ploe``) less than
+    3 s of window, some 0.3 s, while the reconstruction still showed the PLOE to the
+    end."""
+    whole = whole if whole is not None and whole > end else end
+    limit = max(whole, limit if limit is not None else whole)
+    longest = limit
     t = result.t
     held = sliding_held(design, observer, settings)
     inside = (t >= start) & (t <= longest)
@@ -271,7 +288,11 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
     first = over(end)
     if longest == end:
         return first
-    longer = over(longest)
+    stop = whole
+    if rows.size:  # where a PLOE that may have ended stops explaining the reconstruction
+        extent = ploe_extent(steady, result.u_c[rows, actuator - 1])
+        stop = max(whole, float(t[rows[extent - 1]]))
+    longer = over(stop)
     kind = longer[0].kind
     if kind not in WHOLE_WINDOW_KINDS:
         return first
@@ -470,8 +491,10 @@ class FDIScheme(_Thresholded):
                 whole = fault_window_end(t, residual, threshold, start, s.clear_time)
                 second = self.second_fault(result, i, start, threshold, steady_after) \
                     if self.pairs else None
+                limit = float(t[-1])
                 if second is not None:
                     whole = min(whole, second.alarm.onset)
+                    limit = second.alarm.onset
                 if known is None and len(isolation.candidates) > 1 and \
                         whole > start + s.isolation_window:
                     # ambiguous over the isolation window: a small PLOE's signal shows only
@@ -482,7 +505,8 @@ class FDIScheme(_Thresholded):
                     if longer.actuator == i:
                         isolation = longer
                 estimate, lost = self.estimate(result, i, start,
-                                               min(start + s.estimation_window, whole), whole)
+                                               min(start + s.estimation_window, whole), whole,
+                                               limit)
         return Diagnosis(t, residual, threshold, alarms, isolation, estimate,
                          self.without_observer, lost, result.u_trim, self.position_limit,
                          second)
@@ -580,13 +604,14 @@ class FDIScheme(_Thresholded):
         return sliding_held(design, result.observers[design.name], self.settings)
 
     def estimate(self, result, actuator: int, start: float, end: float,
-                 whole: float | None = None) -> tuple[FaultEstimate, float]:
+                 whole: float | None = None, limit: float | None = None
+                 ) -> tuple[FaultEstimate, float]:
         """The fault estimate of ``actuator`` over ``[start, end]`` (or ``[start, whole]``,
         see :func:`window_estimate`) from its bank observer and the fraction of the window
         without sliding."""
         design = self.bank[actuator]
         return window_estimate(design, result.observers[design.name], result, actuator, 0,
-                               start, end, self.settings, whole)
+                               start, end, self.settings, whole, limit)
 
 
 @dataclass(frozen=True)
