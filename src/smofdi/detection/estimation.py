@@ -33,8 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 __all__ = ["FaultEstimate", "estimate_fault", "ploe_extent", "EVIDENCE", "KINDS",
-           "RECONSTRUCTION_FLOOR",
-           "RECONSTRUCTION_RELATIVE", "WHOLE_WINDOW_KINDS"]
+           "RECONSTRUCTION_FLOOR", "RECONSTRUCTION_RELATIVE", "WHOLE_WINDOW_KINDS"]
 
 KINDS = ("stuck", "bias", "drift", "ploe")
 #: the kinds estimated over the whole fault window: a PLOE's effectiveness shows only as

@@ -258,40 +258,40 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
     end."""
     whole = whole if whole is not None and whole > end else end
     limit = max(whole, limit if limit is not None else whole)
-    longest = limit
     t = result.t
     held = sliding_held(design, observer, settings)
-    inside = (t >= start) & (t <= longest)
+    inside = (t >= start) & (t <= limit)
     rows = np.flatnonzero(inside & held)
     rows = rows[rows < t.size - 1]  # the interval relation needs the next sample
-    steady = exact = None
-    if rows.size:  # the reconstruction over the longest window; the first look is its head
-        span = slice(rows[0], rows[-1] + 2)
-        nu, e_y = observer.nu[span], observer.e_y[span]
-        local = rows - rows[0]
-        steady = design.equivalent_input(nu, e_y)[local, column]
-        exact = design.equivalent_input(nu, e_y, t[span])[local, column]
+    u_l = result.u_c[rows, actuator - 1]
+    steady = design.equivalent_input(observer.nu[rows], observer.e_y[rows])[:, column]
+    stop = whole
+    if limit > end and rows.size:  # where a PLOE that may have ended stops explaining it
+        stop = max(whole, float(t[rows[ploe_extent(steady, u_l) - 1]]))
+    # the interval-exact reconstruction over the longer of the two windows; the first
+    # look is its head
+    used = rows[t[rows] <= max(end, stop)]
+    exact = np.zeros(0)
+    if used.size:
+        span = slice(used[0], used[-1] + 2)
+        exact = design.equivalent_input(observer.nu[span], observer.e_y[span],
+                                        t[span])[used - used[0], column]
     track = result.u_op_track
 
-    def over(stop: float) -> tuple[FaultEstimate, float]:
-        window = inside & (t <= stop)
+    def over(until: float) -> tuple[FaultEstimate, float]:
+        window = inside & (t <= until)
         lost = float(1.0 - np.count_nonzero(window & held) / max(np.count_nonzero(window), 1))
-        n = int(np.count_nonzero(t[rows] <= stop))
+        n = int(np.searchsorted(t[rows], until, side="right"))
         if n == 0:
             return estimate_fault(np.zeros(0), np.zeros(0)), lost
-        used = rows[:n]
         motion = (None if track is None
-                  else track[used, actuator - 1] - track[used[0], actuator - 1])
-        return estimate_fault(steady[:n], result.u_c[used, actuator - 1], t[used],
-                              values=exact[:n], motion=motion), lost
+                  else track[rows[:n], actuator - 1] - track[rows[0], actuator - 1])
+        return estimate_fault(steady[:n], u_l[:n], t[rows[:n]], values=exact[:n],
+                              motion=motion), lost
 
     first = over(end)
-    if longest == end:
+    if limit == end:
         return first
-    stop = whole
-    if rows.size:  # where a PLOE that may have ended stops explaining the reconstruction
-        extent = ploe_extent(steady, result.u_c[rows, actuator - 1])
-        stop = max(whole, float(t[rows[extent - 1]]))
     longer = over(stop)
     kind = longer[0].kind
     if kind not in WHOLE_WINDOW_KINDS:
