@@ -24,6 +24,50 @@ from smofdi.simulation import Scenario
 X0 = (0.01, -0.01, 0.01, 0.005, 0.005, 0.005)
 
 
+# ---------------------------------------------------------------- command correlation
+def test_the_command_correlation_of_a_ploe_is_its_lost_share_times_the_command_rms():
+    """``g_hat = Theta0 u + (lambda - 1) u_2`` on two actuators: actuator 2's statistic is
+    ``(1 - lambda)`` times its command's RMS over the window, actuator 1's zero; and for any
+    reconstruction the statistic is bounded by the RMS of what ``Theta0`` leaves
+    (Cauchy-Schwarz)."""
+    from smofdi.detection.correlation import correlation_statistic
+
+    t = np.linspace(0.0, 10.0, 1001)
+    u = np.column_stack([0.02 * np.sin(1.3 * t), 0.05 * np.sin(2 * np.pi * 0.5 * t + 0.4)])
+    gain = np.array([[-0.3, 0.1], [0.05, -0.2]])
+    lam = 0.4
+    g_hat = u @ gain.T + np.column_stack([np.zeros(t.size), (lam - 1.0) * u[:, 1]])
+    stat = correlation_statistic(t, g_hat, u, gain, window=2.0)
+    rms = moving_rms(t, u[:, 1], 2.0)
+    np.testing.assert_allclose(stat[t > 2, 1], (1.0 - lam) * rms[t > 2], rtol=1e-12)
+    np.testing.assert_allclose(stat[:, 0], 0.0, atol=1e-15)
+    rng = np.random.default_rng(11)
+    g_hat = rng.normal(0.0, 0.01, (t.size, 2))
+    stat = correlation_statistic(t, g_hat, u, gain, window=2.0)
+    left = moving_rms(t, g_hat - u @ gain.T, 2.0)
+    assert np.all(stat <= left * (1 + 1e-12))
+
+
+def test_the_command_gain_is_the_least_squares_gain_pooled_over_flights():
+    from smofdi.detection.correlation import command_gain
+
+    rng = np.random.default_rng(12)
+    gain = np.array([[-0.6, 0.0, -0.25], [0.01, -0.18, 0.0], [-0.3, 0.01, -0.1]])
+    flights = [rng.normal(size=(n, 3)) for n in (300, 500)]
+    np.testing.assert_allclose(command_gain((u @ gain.T, u) for u in flights), gain,
+                               atol=1e-12)
+    with pytest.raises(ValueError, match="do not move every actuator"):
+        command_gain([(np.zeros((50, 2)), np.column_stack([np.ones(50), np.zeros(50)]))])
+
+
+def test_a_threshold_keeps_its_command_correlation_test_through_json():
+    th = Threshold(1.5, command_gain=[[-0.5, 0.0], [0.1, -0.2]], command_levels=[0.01, 0.02])
+    assert Threshold(**th.to_dict()) == th
+    assert "command_gain" not in Threshold(1.5, 0.01).to_dict()  # unchanged without it
+    with pytest.raises(ValueError, match="both its gain and its levels"):
+        Threshold(1.5, command_gain=[[1.0]])
+
+
 # ---------------------------------------------------------------- evaluation functions
 def test_moving_rms_of_a_sine_over_whole_periods_is_amplitude_over_root_two():
     t = np.linspace(0.0, 10.0, 10001)

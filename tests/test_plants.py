@@ -234,6 +234,38 @@ def test_a_stuck_elevator_on_the_f16_is_detected_and_isolated():
 
 
 @needs_jsbsim
+def test_a_ploe_under_turbulence_is_caught_by_the_command_correlation_test():
+    """The F-16 in light turbulence, its fixed threshold calibrated on flights with the
+    doublets: a 50 % elevator PLOE stays under the detector's threshold, and the
+    command-correlation test (calibrated with it) detects it within 2 s and names the
+    elevator; a fault-free flight with the doublets raises no alarm."""
+    from smofdi.simulation.scenario import MANEUVERS
+
+    loop = plant_loop("jsbsim:f16", "lqr", 3)
+    sensors = Sensors(noise_std=loop.model.noise_std, frame_rate=100.0)
+    doublet = MANEUVERS["doublet"].scaled(4.0)
+    none = Uncertainty.none(3)
+    scheme, simulator = calibrated_scheme(loop, runs=20, rng=np.random.default_rng(3),
+                                          duration=30.0, uncertainty=none, sensors=sensors,
+                                          spread=loop.spread, maneuver=doublet)
+    th = scheme.threshold
+    assert th.command_gain is not None and len(th.command_levels) == 3
+    onset = 10.0
+    result = simulator.run(Scenario(duration=30.0, dt=0.01, seed=21, uncertainty=none,
+                                    sensors=sensors, maneuver=doublet,
+                                    faults=(PLOE(2, onset, math.inf, effectiveness=0.5),)))
+    _, _, detector_alarms = super(type(scheme), scheme).alarms(result)
+    assert not detector_alarms or detector_alarms[0].time - onset > 2.0
+    diagnosis = scheme.diagnose(result)
+    assert diagnosis.detected and 0.0 < diagnosis.detection_time - onset <= 2.0
+    assert diagnosis.alarms[0].residual == scheme.correlation_name
+    assert diagnosis.isolated_actuators == (2,)
+    clean = simulator.run(Scenario(duration=30.0, dt=0.01, seed=22, uncertainty=none,
+                                   sensors=sensors, maneuver=doublet))
+    assert not scheme.diagnose(clean).detected
+
+
+@needs_jsbsim
 def test_the_x15_trims_on_jsbsim_derivatives_and_flies_there():
     """JSBSim's simple trim cannot trim the X-15's rocket (no thrust without a time step);
     smofdi's trim on JSBSim's derivatives finds level flight at Mach 3 and 50,000 ft with the

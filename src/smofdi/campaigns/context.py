@@ -97,9 +97,9 @@ def _design(config: CampaignConfig) -> CampaignContext:
 
 def context(config: CampaignConfig, threshold: Threshold | None = None) -> CampaignContext:
     """The shared objects of ``config`` in this process (the scheme carries ``threshold``)."""
-    key = (_digest(config), None if threshold is None else (threshold.level,
-                                                             threshold.reference,
-                                                             threshold.scale))
+    key = (_digest(config), None if threshold is None else (
+        threshold.level, threshold.reference, threshold.scale, threshold.command_gain,
+        threshold.command_levels))
     if key not in _CONTEXTS:
         base = _design(config)
         _CONTEXTS[key] = base if threshold is None else replace(

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Threshold", "Alarm", "decide", "calibrate_threshold", "command_activity"]
+__all__ = ["Threshold", "Alarm", "decide", "calibrate_threshold", "calibrated_level",
+           "command_activity"]
 
 
 def command_activity(t: np.ndarray, u_c: np.ndarray, window: float) -> np.ndarray:
@@ -30,14 +31,30 @@ class Threshold:
     level: float
     reference: float = np.inf
     scale: tuple[float, ...] | None = None  # channel scales of the ``whitened`` evaluation
+    # the command-correlation test of a fixed threshold (smofdi.detection.correlation):
+    # the fault-free gain Theta0 (rows) and each actuator's level
+    command_gain: tuple[tuple[float, ...], ...] | None = None
+    command_levels: tuple[float, ...] | None = None
 
     def __post_init__(self):
         if self.scale is not None:
             object.__setattr__(self, "scale", tuple(float(v) for v in self.scale))
+        if (self.command_gain is None) != (self.command_levels is None):
+            raise ValueError("the command-correlation test needs both its gain and its "
+                             "levels (command_gain, command_levels), or neither")
+        if self.command_gain is not None:
+            object.__setattr__(self, "command_gain",
+                               tuple(tuple(float(v) for v in row) for row in self.command_gain))
+            object.__setattr__(self, "command_levels",
+                               tuple(float(v) for v in self.command_levels))
 
     def to_dict(self) -> dict:
-        return {"level": self.level, "reference": self.reference,
-                "scale": list(self.scale) if self.scale is not None else None}
+        out = {"level": self.level, "reference": self.reference,
+               "scale": list(self.scale) if self.scale is not None else None}
+        if self.command_gain is not None:
+            out.update(command_gain=[list(row) for row in self.command_gain],
+                       command_levels=list(self.command_levels))
+        return out
 
     @property
     def adaptive(self) -> bool:
@@ -99,10 +116,16 @@ def calibrate_threshold(peaks: np.ndarray, false_alarm_rate: float, margin: floa
     times ``margin``; with ``false_alarm_rate`` below ``1 / len(peaks)`` it is the largest
     peak times ``margin``.
     """
+    return Threshold(level=calibrated_level(peaks, false_alarm_rate, margin),
+                     reference=reference, scale=scale)
+
+
+def calibrated_level(peaks, false_alarm_rate: float, margin: float) -> float:
+    """The ``1 - false_alarm_rate`` quantile of the fault-free ``peaks`` times ``margin``
+    (the largest peak times ``margin`` when the rate is below ``1 / len(peaks)``)."""
     peaks = np.asarray(peaks, float)
     if peaks.size == 0 or not np.all(np.isfinite(peaks)):
         raise ValueError("calibration needs finite peak residuals from at least one run")
     if not 0.0 <= false_alarm_rate < 1.0:
         raise ValueError(f"false_alarm_rate must lie in [0, 1), got {false_alarm_rate}")
-    quantile = np.quantile(peaks, 1.0 - false_alarm_rate, method="higher")
-    return Threshold(level=float(quantile * margin), reference=reference, scale=scale)
+    return float(np.quantile(peaks, 1.0 - false_alarm_rate, method="higher") * margin)

@@ -2,7 +2,8 @@
 
 * **Detection**: the detector observer's injection residual (:func:`injection_residual`),
   evaluated by a moving RMS, against a threshold calibrated on fault-free runs (fixed or
-  adaptive to the command), with persistence and latching.
+  adaptive to the command), with persistence and latching; with a fixed threshold, also the
+  command-correlation test of a PLOE (:mod:`smofdi.detection.correlation`).
 * **Isolation**: a bank of observers, one per actuator (:mod:`smofdi.detection.isolation`).
 * **Estimation**: least squares of the isolated observer's reconstruction against the
   command (:mod:`smofdi.detection.estimation`).
@@ -20,7 +21,15 @@ from ..design.baselines import kalman, luenberger, unknown_input_observer
 from ..design.smo import SMODesign, design_smo, feasible_choices, parse_unknown_input
 from ..errors import LMIError
 from ..faults import ActuatorLimits
-from .decision import Alarm, Threshold, calibrate_threshold, command_activity, decide
+from .correlation import command_gain, command_signals, correlation_statistic
+from .decision import (
+    Alarm,
+    Threshold,
+    calibrate_threshold,
+    calibrated_level,
+    command_activity,
+    decide,
+)
 from .estimation import (
     EVIDENCE,
     WHOLE_WINDOW_KINDS,
@@ -87,6 +96,10 @@ class DetectorSettings:
         this long (the fault has gone; the record's end otherwise)
     sliding_lost : the injection is saturated, so the sliding motion lost and the
         reconstruction not valid, where ``||nu|| >= sliding_lost * rho``
+    correlation_window : the trailing window of the command-correlation test that a fixed
+        threshold adds (:mod:`smofdi.detection.correlation`); it arms this long after
+        ``arming_time``. 2 s: a PLOE shows only while its command moves, and a 1 s window
+        caught an aircraft's 50 % PLOE up to 5 s late under the doublets
     """
 
     evaluation: str = "rms"
@@ -100,6 +113,7 @@ class DetectorSettings:
     sliding_lost: float = 0.9
     clear_time: float = 1.0
     second_arming: float = 1.5
+    correlation_window: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -459,6 +473,99 @@ class FDIScheme(_Thresholded):
     def residual_vector(self, result) -> np.ndarray:
         return injection_vector(result.observers[self.detector.name], self.detector)
 
+    def calibrate(self, results, false_alarm_rate: float = 0.01, margin: float = 2.0,
+                  adaptive: bool = True, reference: float = 0.01):
+        """A copy with a threshold calibrated on fault-free ``results``; a fixed threshold
+        (``adaptive=False`` or ``reference=inf``) also gets the command-correlation test
+        (:mod:`smofdi.detection.correlation`), its gain and levels fitted on the same
+        runs."""
+        calibrated = super().calibrate(results, false_alarm_rate, margin, adaptive, reference)
+        if calibrated.threshold.adaptive:
+            return calibrated
+        completed = [r for r in results if r.status.value == "completed"]
+        armed = [r.t >= self.settings.arming_time for r in completed]
+        signals = [self._command_signals(r) for r in completed]
+        gain = command_gain((g[a], u[a]) for (g, u), a in zip(signals, armed, strict=True))
+        peaks = np.array([np.max(self._correlation(r, g, u, gain)[self._correlation_armed(r)],
+                                 axis=0) for r, (g, u) in zip(completed, signals, strict=True)])
+        levels = [calibrated_level(peaks[:, k], false_alarm_rate, margin)
+                  for k in range(peaks.shape[1])]
+        return replace(calibrated, threshold=replace(
+            calibrated.threshold, command_gain=tuple(map(tuple, gain)),
+            command_levels=tuple(levels)))
+
+    def _command_signals(self, result):
+        return command_signals(result.observers[self.detector.name], self.detector, result)
+
+    def _correlation(self, result, g_hat, u, gain) -> np.ndarray:
+        return correlation_statistic(result.t, g_hat, u, gain, self.settings.correlation_window)
+
+    def _correlation_armed(self, result) -> np.ndarray:
+        """The samples whose whole correlation window lies after the arming time."""
+        armed = result.t >= self.settings.arming_time + self.settings.correlation_window
+        if not np.any(armed):
+            raise ValueError(
+                f"a run must last longer than the arming time plus the correlation window "
+                f"({self.settings.arming_time + self.settings.correlation_window:g} s) for "
+                f"the command-correlation test; it ends at {result.t_end:g} s")
+        return armed
+
+    @property
+    def correlation_name(self) -> str:
+        """The residual name of the command-correlation test's alarms."""
+        return f"{self.detector.name}.command_correlation"
+
+    def correlation_ratio(self, result) -> np.ndarray | None:
+        """Each actuator's command-correlation statistic over its level, (T, k) in the
+        order of the detector's actuator columns; ``None`` without the test."""
+        th = self.threshold
+        if th is None or th.command_gain is None:
+            return None
+        g_hat, u = self._command_signals(result)
+        return self._correlation(result, g_hat, u, np.array(th.command_gain)) / \
+            np.array(th.command_levels)
+
+    def correlation_alarms(self, result, ratio: np.ndarray | None = None) -> list[Alarm]:
+        """Alarms of the command-correlation test (none without it): where an actuator's
+        statistic exceeds its level."""
+        ratio = self.correlation_ratio(result) if ratio is None else ratio
+        if ratio is None:
+            return []
+        s = self.settings
+        return decide(result.t, np.max(ratio, axis=1), np.ones(result.t.size),
+                      residual=self.correlation_name,
+                      arming_time=s.arming_time + s.correlation_window,
+                      persistence=s.persistence, latch=s.latch)
+
+    def correlation_isolation(self, result, start: float, ambiguity: float = 1.5
+                              ) -> Isolation:
+        """Isolation by the command-correlation test: the actuator whose statistic stands
+        highest over its level, averaged over the isolation window from ``start``. The
+        scores are the level over that mean (smaller is more likely, as the bank's
+        residuals); the confidence ``1 - r_min / r_second`` and the candidates within
+        ``ambiguity`` of the best, as :func:`~smofdi.detection.isolation.isolate`."""
+        t = result.t
+        inside = (t >= start) & (t <= start + self.settings.isolation_window)
+        mean = np.mean(self.correlation_ratio(result)[inside], axis=0)
+        actuators = self.detector.unknown_input.actuators
+        scores = {a: float(1.0 / max(v, 1e-300)) for a, v in zip(actuators, mean, strict=True)}
+        ranked = sorted(scores, key=scores.get)
+        best = ranked[0]
+        confidence = 1.0 - scores[best] / scores[ranked[1]] if len(ranked) > 1 else 1.0
+        candidates = tuple(sorted(a for a in ranked if scores[a] <= ambiguity * scores[best]))
+        return Isolation(best, float(confidence), candidates, scores)
+
+    def alarms(self, result) -> tuple[np.ndarray, np.ndarray, list[Alarm]]:
+        """The detector's alarms, with the command-correlation test's merged in time order
+        (with ``latch``, only the earliest of the two)."""
+        residual, threshold, alarms = super().alarms(result)
+        extra = self.correlation_alarms(result)
+        if extra:
+            alarms = sorted(alarms + extra, key=lambda a: a.time)
+            if self.settings.latch:
+                alarms = alarms[:1]
+        return residual, threshold, alarms
+
     def simulator_for(self, loop):
         """The simulator of ``loop`` (a :class:`smofdi.closed_loop.ClosedLoop`) carrying
         this scheme's observers."""
@@ -484,8 +591,20 @@ class FDIScheme(_Thresholded):
         if alarms and self.bank:
             start = alarms[0].time
             results = {i: result.observers[d.name] for i, d in self.bank.items()}
-            isolation = known if known is not None else isolate(
-                t, results, self.bank, start, s.isolation_window, smoothing=self._smoothing)
+            by_correlation = known is None and alarms[0].residual == self.correlation_name
+            if known is not None:
+                isolation = known
+            else:
+                isolation = isolate(t, results, self.bank, start, s.isolation_window,
+                                    smoothing=self._smoothing)
+                if by_correlation:
+                    # a PLOE under a fixed threshold: the bank and the test that saw it
+                    # each name an actuator; the more confident one is taken (a weak PLOE
+                    # leaves the bank's residuals to the disturbance, ambiguous; a bias,
+                    # which the loop answers on every surface, can leave the test's)
+                    by_test = self.correlation_isolation(result, start)
+                    if by_test.confidence > isolation.confidence:
+                        isolation = by_test
             if isolation.actuator is not None:
                 i = isolation.actuator
                 whole = fault_window_end(t, residual, threshold, start, s.clear_time)
@@ -495,8 +614,8 @@ class FDIScheme(_Thresholded):
                 if second is not None:
                     whole = min(whole, second.alarm.onset)
                     limit = second.alarm.onset
-                if known is None and len(isolation.candidates) > 1 and \
-                        whole > start + s.isolation_window:
+                if known is None and not by_correlation and \
+                        len(isolation.candidates) > 1 and whole > start + s.isolation_window:
                     # ambiguous over the isolation window: a small PLOE's signal shows only
                     # as the command sweeps, so the whole fault window may settle it (the
                     # isolated actuator stays; only the candidates and confidence follow)

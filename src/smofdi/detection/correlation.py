@@ -1,0 +1,65 @@
+"""The command-correlation test: a PLOE judged against what the actuator was asked to do,
+for a detector with a fixed threshold.
+
+A partial loss of effectiveness adds ``g_l = (lambda - 1) u_l`` to input ``l`` (eq. (5)), so
+the detector's reconstruction ``g_hat = W nu`` gains a component proportional to the
+command. The adaptive threshold of the HSV follows the command's activity for that reason
+(:class:`smofdi.detection.decision.Threshold`); a plant whose disturbances (turbulence) and
+commands are both large has a fixed threshold, which a PLOE can stay under while it costs
+half the surface's authority. This test asks instead whether ``g_hat`` correlates with the
+command more than it does on fault-free flights.
+
+Over fault-free flights the reconstruction already correlates with the commands: the linear
+model's effectiveness is not the plant's, and the controller answers the disturbance that the
+reconstruction carries. That part is fitted once, by least squares over the calibration
+flights, as a gain ``Theta0`` (``g_hat ~ Theta0 u``). The statistic of actuator ``l`` is then
+the regression of what is left on that actuator's command over the trailing window ``W``:
+
+.. math::
+    T_l(t) = \\frac{|\\langle (g_{hat} - \\Theta_0 u)_l \\, u_l \\rangle_W|}
+                  {\\sqrt{\\langle u_l^2 \\rangle_W}}
+
+the size of the least-squares coefficient of ``u_l`` times the command's RMS, in the
+reconstruction's units. For a PLOE of ``lambda`` it is about ``|1 - lambda|`` times the
+command's RMS; it is bounded by the RMS of the unexplained reconstruction (Cauchy-Schwarz),
+so it stays finite where the command is still. Each actuator's level is calibrated like the
+detector's threshold, on the largest fault-free ``T_l`` of each flight.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .residuals import moving_mean
+
+__all__ = ["command_gain", "correlation_statistic", "command_signals"]
+
+
+def command_signals(observer, design, result) -> tuple[np.ndarray, np.ndarray]:
+    """``(g_hat, u)``, (T, k) each: the reconstruction of each of ``design``'s actuator
+    columns and that actuator's command (after its limits: what the observer was given)."""
+    actuators = np.asarray(design.unknown_input.actuators, int)
+    g_hat = np.asarray(observer.fault_estimate, float)[:, :actuators.size]
+    return g_hat, np.asarray(result.u_c, float)[:, actuators - 1]
+
+
+def command_gain(pairs) -> np.ndarray:
+    """``Theta0`` (k, k), the least-squares gain of ``g_hat ~ Theta0 u`` pooled over the
+    ``(g_hat, u)`` sample pairs of fault-free flights."""
+    pairs = list(pairs)
+    uu = sum(u.T @ u for _, u in pairs)
+    gu = sum(g.T @ u for g, u in pairs)
+    if not np.all(np.isfinite(uu)) or np.linalg.matrix_rank(uu) < uu.shape[0]:
+        raise ValueError("the calibration flights do not move every actuator: the command "
+                         "correlation needs commands on each (fly them with a manoeuvre)")
+    return np.linalg.solve(uu, gu.T).T
+
+
+def correlation_statistic(t: np.ndarray, g_hat: np.ndarray, u: np.ndarray,
+                          gain: np.ndarray, window: float) -> np.ndarray:
+    """``T_l(t)`` of each actuator (module docstring), (T, k)."""
+    left = g_hat - u @ np.asarray(gain, float).T
+    cross = moving_mean(t, left * u, window)
+    power = moving_mean(t, u * u, window)
+    tiny = np.finfo(float).tiny
+    return np.abs(cross) / np.sqrt(np.maximum(power, tiny))
