@@ -394,6 +394,34 @@ def test_a_stuck_surface_is_estimated_over_the_first_look(excited):
     assert whole.kind == "unknown"
 
 
+def test_a_stuck_surface_the_loop_winds_up_is_told_from_a_drift_by_its_step(calibrated,
+                                                                           monkeypatch):
+    """A rudder stuck at 0.05-0.1 rad: the loop winds its command up at about 0.3 rad/s
+    and the vehicle leaves trim (the run diverges 4.7-6.8 s later), so over the first look
+    ``f - u_l`` is a ramp as a drift's reconstruction is. The step at the onset tells them
+    apart: the stuck kind, its value within 10 % (read at the window's start, where the
+    linear model holds). Without the reconstruction before the window the kind is drift;
+    real drifts stay drifts, their rates within 5 %."""
+    from smofdi.faults import Drift
+
+    scheme, simulator = calibrated
+    for value in (0.1, 0.05):
+        result = simulator.run(Scenario(duration=12.0, dt=0.01, initial_state=X0,
+                                        faults=(Stuck(3, 5.0, 12.0, value=value),)))
+        assert result.status.value == "diverged"
+        d = scheme.diagnose(result)
+        assert d.isolated_actuators == (3,)
+        assert d.estimate.kind == "stuck" and d.estimate.offset == pytest.approx(value, rel=0.1)
+        with monkeypatch.context() as patch:  # no sample that far before the window
+            patch.setattr("smofdi.detection.scheme.LOOKBACK", 1e6)
+            assert scheme.diagnose(result).estimate.kind == "drift"
+    for fault in (Drift(1, 5.0, 12.0, rate=0.02), Drift(4, 5.0, 12.0, rate=0.003)):
+        d = scheme.diagnose(simulator.run(Scenario(duration=12.0, dt=0.01, faults=(fault,),
+                                                   initial_state=X0)))
+        assert d.estimate.kind == "drift" and d.estimate.rate == pytest.approx(fault.rate,
+                                                                               rel=0.05)
+
+
 def test_calibration_on_runs_shorter_than_the_arming_time_is_refused(calibrated):
     scheme, simulator = calibrated
     short = simulator.run(Scenario(duration=1.0, dt=0.01, initial_state=X0))

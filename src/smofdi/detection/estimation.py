@@ -18,7 +18,9 @@ ploe       ``(lambda - 1) u_l``, ``0 < lambda < 1``  ``lambda u_l``
 
 The kind is the model with the smallest residual (its part beyond the noise of ``g_hat``)
 when every other model leaves at least :data:`EVIDENCE` times more. Drift, with two
-parameters, must leave ``EVIDENCE`` times less than every one-parameter kind; PLOE needs
+parameters, must leave ``EVIDENCE`` times less than every one-parameter kind, and a ramp is
+continuous: where the reconstruction :data:`LOOKBACK` before the window is known, its change
+from there to the window's start must be what the fitted ramp rises over that time; PLOE needs
 ``MIN_EFFECTIVENESS <= lambda_hat < 1``. Otherwise the data do not tell the kinds apart (a
 command that hardly moves makes stuck, bias and PLOE alike) and the kind is ``unknown``.
 Standard errors account for the serial correlation of the residuals (an AR(1) effective
@@ -32,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["FaultEstimate", "estimate_fault", "ploe_extent", "EVIDENCE", "KINDS",
+__all__ = ["FaultEstimate", "estimate_fault", "ploe_extent", "EVIDENCE", "KINDS", "LOOKBACK",
            "RECONSTRUCTION_FLOOR", "RECONSTRUCTION_RELATIVE", "WHOLE_WINDOW_KINDS"]
 
 KINDS = ("stuck", "bias", "drift", "ploe")
@@ -56,6 +58,14 @@ MIN_EFFECTIVENESS = 0.15
 #: trim, which a large ``g`` means (6 % at ``g`` = 0.14 rad after a stuck flap).
 RECONSTRUCTION_FLOOR = 1e-4
 RECONSTRUCTION_RELATIVE = 0.05
+#: [s] how long before the estimation window the reconstruction is read (its mean over the
+#: half of that before it) for the drift's continuity. A surface that sticks steps the
+#: reconstruction at its onset, and a loop that then winds the command up makes the stuck
+#: model's ``f - u_l`` a ramp over the window too (0.28 rad/s after a 0.1 rad stuck rudder),
+#: which the step tells apart; a ramp reaches the window from there for any look-back. Short,
+#: so that the ramp's rise over it stays below the step; a fault detected later than this
+#: (noise) leaves the look-back inside the fault and the test without effect
+LOOKBACK = 0.1
 
 
 @dataclass(frozen=True)
@@ -147,14 +157,17 @@ def _models(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray, motion=0.0) -> di
 
 
 def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = None,
-                   values: np.ndarray | None = None, motion=None) -> FaultEstimate:
+                   values: np.ndarray | None = None, motion=None,
+                   before: float | None = None) -> FaultEstimate:
     """Fit every kind's model to ``g_hat`` (1-D, over the fault window, samples with the
     sliding lost already removed) against ``u_l`` and the times ``t`` (default the sample
     index) and classify, as the module says. ``values``, another reconstruction of the same
     samples (noisier per sample, without lag), gives the chosen kind's parameters instead;
     the kind and the weights are ``g_hat``'s. ``motion`` (per sample, default none): the
     change of the operating point's deflection since the window's start along a scheduled
-    trajectory; the stuck value is then relative to the operating point at the start."""
+    trajectory; the stuck value is then relative to the operating point at the start.
+    ``before``: the reconstruction :data:`LOOKBACK` before the window's start (``None``:
+    not known), for the drift's continuity."""
     g_hat = np.asarray(g_hat, float)
     u_l = np.asarray(u_l, float)
     motion = 0.0 if motion is None else np.asarray(motion, float)
@@ -174,16 +187,34 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
     residuals = {kind: fit[2] for kind, fit in fits.items()}
     # the misfit beyond the noise decides: a model that leaves only noise has none
     noise_w = noise * float(np.sqrt(np.mean(w * w)))
-    kind = _classify(fits, moves, float(t[-1] - t[0]), noise_w)
+    continuous = True
+    if before is not None and np.isfinite(before):
+        # a ramp reaches the window's start from where it was LOOKBACK earlier, within the
+        # reconstruction's error model (three of its standard deviations)
+        (b, r), _, _ = fits["drift"]
+        error = math.hypot(max(RECONSTRUCTION_FLOOR, 3.0 * noise), RECONSTRUCTION_RELATIVE * b)
+        continuous = abs(b - before) <= 1.25 * abs(r) * LOOKBACK + 3.0 * error
+    kind = _classify(fits, moves, float(t[-1] - t[0]), noise_w, continuous)
     if values is not None and kind in fits:  # its parameters from the other reconstruction
         X, y = _models(np.asarray(values, float), u_l, t, motion)[kind]
         fits[kind] = _fit(X, y, w)
     if kind == "stuck":
         (f,), (f_std,), _ = fits["stuck"]
+        # where the reconstruction of f drifts over the window (the loop winds the stuck
+        # surface's command up and the vehicle leaves the trim that the linear model holds
+        # at) so that a linearly growing model error leaves EVIDENCE times less squared
+        # residual beyond the noise (one parameter more, not another kind: the sum of
+        # squares), the stuck value is that of the window's start: its intercept
+        X, y = _models(np.asarray(values, float) if values is not None else g_hat, u_l, t,
+                       motion)["stuck"]
+        (f0, _), (f0_std, _), trend_rms = _fit(np.column_stack([X, t - t[0]]), y, w)
+        if EVIDENCE * _beyond(trend_rms, noise_w) ** 2 <= _beyond(fits["stuck"][2], noise_w) ** 2:
+            f, f_std = f0, f0_std
         return FaultEstimate("stuck", 0.0, 0.0, float(f), float(f_std), n,
                              residuals=residuals)
     if kind == "bias":
         (b,), (b_std,), _ = fits["bias"]
+
         return FaultEstimate("bias", 1.0, 0.0, float(b), float(b_std), n, residuals=residuals)
     if kind == "drift":
         (b, r), (b_std, r_std), _ = fits["drift"]
@@ -201,16 +232,20 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
                          residuals=residuals)
 
 
-def _classify(fits: dict, moves: bool, span: float, noise: float = 0.0) -> str:
+def _beyond(rms: float, noise: float) -> float:
+    """A fit's weighted RMS residual beyond the noise (at least :data:`NOISE_SHARE` of it)."""
+    return math.sqrt(max(rms ** 2 - noise ** 2, (NOISE_SHARE * noise) ** 2))
+
+
+def _classify(fits: dict, moves: bool, span: float, noise: float = 0.0,
+              continuous: bool = True) -> str:
     """The kind whose residual every other kind exceeds :data:`EVIDENCE`-fold, or
     ``unknown``; drift has two parameters (it holds bias, and a ramp of the command can
     mimic a stuck surface), so it is a candidate only where it beats every one-parameter
-    kind so."""
+    kind so, and where the reconstruction reached the window ``continuous``ly."""
     if not moves:  # without a moving command stuck, bias and PLOE leave the same residual
         return "unknown"
-    floor = (NOISE_SHARE * noise) ** 2  # misfit beyond the noise [weighted rms]
-    rss = {k: math.sqrt(max(fits[k][2] ** 2 - noise ** 2, floor))
-           for k in ("stuck", "bias", "ploe", "drift")}
+    rss = {k: _beyond(fits[k][2], noise) for k in ("stuck", "bias", "ploe", "drift")}
     (a,), _, _ = fits["ploe"]
     if not MIN_EFFECTIVENESS <= 1.0 + a < 1.0:
         rss["ploe"] = math.inf  # no loss, or so much that the surface is as good as stuck
@@ -219,7 +254,7 @@ def _classify(fits: dict, moves: bool, span: float, noise: float = 0.0) -> str:
     singles = [k for k in ("stuck", "bias", "ploe") if np.isfinite(rss[k])]
     if not (all(rss[k] >= EVIDENCE * rss["drift"] for k in singles)
             and all(fits[k][2] >= EVIDENCE * fits["drift"][2] for k in singles)
-            and rise >= abs(b)):
+            and rise >= abs(b) and continuous):
         # two parameters: only where no one-parameter kind comes near, beyond the noise and
         # in all (near the noise the two differ by chance), and where the ramp rises over
         # the window more than its offset at the start (else: a bias that the linear

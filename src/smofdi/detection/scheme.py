@@ -32,6 +32,7 @@ from .decision import (
 )
 from .estimation import (
     EVIDENCE,
+    LOOKBACK,
     WHOLE_WINDOW_KINDS,
     FaultEstimate,
     estimate_fault,
@@ -291,6 +292,11 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
         exact = design.equivalent_input(observer.nu[span], observer.e_y[span],
                                         t[span])[used - used[0], column]
     track = result.u_op_track
+    # the reconstruction LOOKBACK before the window (the drift's continuity): its mean over
+    # the LOOKBACK / 2 that end there (centred 1.25 LOOKBACK before), where the sliding held
+    back = np.flatnonzero(held & (t >= start - 1.5 * LOOKBACK) & (t <= start - LOOKBACK))
+    before = (float(np.mean(design.equivalent_input(observer.nu[back], observer.e_y[back])
+                            [:, column])) if back.size else None)
 
     def over(until: float) -> tuple[FaultEstimate, float]:
         window = inside & (t <= until)
@@ -301,7 +307,7 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
         motion = (None if track is None
                   else track[rows[:n], actuator - 1] - track[rows[0], actuator - 1])
         return estimate_fault(steady[:n], u_l[:n], t[rows[:n]], values=exact[:n],
-                              motion=motion), lost
+                              motion=motion, before=before), lost
 
     first = over(end)
     if limit == end:
