@@ -1,7 +1,7 @@
 """Benchmark: the scheduled scheme's campaign against the single-point scheme's, on the same
 ``trajectory`` campaign (Mach 14 -> 16 over 20 s, 100 Hz frames): the preparation (design
-and calibration, paid once per campaign) and the runs (2 local workers), in alternating
-rounds, with their ratios.
+and calibration, paid once per campaign, each in a fresh process) and the runs (2 local
+workers), in alternating rounds, with their ratios.
 
     python benchmarks/schedule.py [--runs 200] [--rounds 5]
 
@@ -16,6 +16,8 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import replace
@@ -33,6 +35,25 @@ def timed(config, runs: int) -> float:
     return seconds
 
 
+PREPARE = """
+import sys, time
+from dataclasses import replace
+from smofdi.campaigns import load_campaign
+from smofdi.campaigns.context import prepare
+config = replace(load_campaign("trajectory"), runs={runs}, scheduled={scheduled})
+start = time.perf_counter()
+prepare(config)
+print(time.perf_counter() - start)
+"""
+
+
+def fresh_prepare(scheduled: bool, runs: int) -> float:
+    """Seconds of one campaign preparation (design and calibration) in a fresh process."""
+    done = subprocess.run([sys.executable, "-c", PREPARE.format(runs=runs, scheduled=scheduled)],
+                          capture_output=True, text=True, check=True)
+    return float(done.stdout.split()[-1])
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--runs", type=int, default=200)
@@ -41,10 +62,17 @@ def main() -> None:
     base = replace(load_campaign("trajectory"), runs=args.runs)
     configs = {"scheduled": base, "single-point": replace(base, scheduled=False)}
     results: dict = {"runs": args.runs, "rounds": args.rounds, "cpu_count": os.cpu_count()}
+    # each preparation in a fresh process, alternating: the second in one process would
+    # find the first's trims, solver imports and loaded kernels warm (0.33 s against 0.6 s
+    # for the single point when it came second)
+    prepared = {name: [] for name in configs}
+    for k in range(args.rounds):
+        for name in (list(configs) if k % 2 == 0 else list(configs)[::-1]):
+            prepared[name].append(fresh_prepare(name == "scheduled", args.runs))
     for name, config in configs.items():
-        start = time.perf_counter()
+        results[name] = {"prepare_s": statistics.median(prepared[name]),
+                         "prepare_s_rounds": prepared[name]}
         prepare(config)
-        results[name] = {"prepare_s": time.perf_counter() - start}
         context(config)
         timed(config, config.chunk_size)  # warm: compiled loop, thread buffers
     per_run = {name: [] for name in configs}
