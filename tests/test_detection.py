@@ -48,6 +48,33 @@ def test_the_command_correlation_of_a_ploe_is_its_lost_share_times_the_command_r
     assert np.all(stat <= left * (1 + 1e-12))
 
 
+def test_the_command_correlation_is_exact_in_the_quiet_after_a_manoeuvre():
+    """Against window sums taken one by one on an uneven grid: a large command for 5 s,
+    then one a billion times smaller. Running-sum differences lose that quiet window to
+    cancellation; the statistic must stay the window's own and within the Cauchy-Schwarz
+    bound ``rms(g_hat - Theta0 u)``."""
+    from smofdi.detection.correlation import correlation_statistic
+
+    rng = np.random.default_rng(13)
+    t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.005, 0.015, 1500))])
+    u = np.where(t[:, None] < 5.0, 0.1, 1e-10) * rng.normal(size=(t.size, 2))
+    g_hat = 0.3 * u + 1e-12 * rng.normal(size=(t.size, 2))
+    gain = np.diag([0.3, 0.2])
+    stat = correlation_statistic(t, g_hat, u, gain, window=1.0)
+    left = g_hat - u @ gain.T
+    for i in range(1, t.size, 37):
+        s = np.flatnonzero(t >= t[i] - 1.0)[0]
+        if s == i:
+            continue
+        dt = np.diff(t[s:i + 1])
+        span = t[i] - t[s]
+        cross = (left[s + 1:i + 1] * u[s + 1:i + 1] * dt[:, None]).sum(0) / span
+        power = (u[s + 1:i + 1] ** 2 * dt[:, None]).sum(0) / span
+        np.testing.assert_allclose(stat[i], np.abs(cross) / np.sqrt(power), rtol=1e-9)
+        bound = np.sqrt((left[s + 1:i + 1] ** 2 * dt[:, None]).sum(0) / span)
+        assert np.all(stat[i] <= bound * (1 + 1e-9))
+
+
 def test_the_command_gain_is_the_least_squares_gain_pooled_over_flights():
     from smofdi.detection.correlation import command_gain
 

@@ -11,6 +11,7 @@ import json
 import math
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -235,34 +236,38 @@ def test_a_stuck_elevator_on_the_f16_is_detected_and_isolated():
 
 @needs_jsbsim
 def test_a_ploe_under_turbulence_is_caught_by_the_command_correlation_test():
-    """The F-16 in light turbulence, its fixed threshold calibrated on flights with the
-    doublets: a 50 % elevator PLOE stays under the detector's threshold, and the
-    command-correlation test (calibrated with it) detects it within 2 s and names the
-    elevator; a fault-free flight with the doublets raises no alarm."""
-    from smofdi.simulation.scenario import MANEUVERS
+    """The F-16 in light turbulence, its fixed threshold calibrated on flights with and
+    without the shipped cases' doublets (alpha, beta and bank): a 50 % PLOE of each surface
+    is detected within 2 s by the command-correlation test (calibrated with it), at least
+    0.2 s before the detector's threshold alone would, and isolated to it. Fault-free
+    flights with and without the doublets raise no alarm."""
+    from smofdi.aircraft import CaseSettings, doublets
 
     loop = plant_loop("jsbsim:f16", "lqr", 3)
     sensors = Sensors(noise_std=loop.model.noise_std, frame_rate=100.0)
-    doublet = MANEUVERS["doublet"].scaled(4.0)
+    doublet = doublets(CaseSettings())
     none = Uncertainty.none(3)
     scheme, simulator = calibrated_scheme(loop, runs=20, rng=np.random.default_rng(3),
                                           duration=30.0, uncertainty=none, sensors=sensors,
-                                          spread=loop.spread, maneuver=doublet)
+                                          spread=loop.spread, maneuver=(doublet, "none"))
     th = scheme.threshold
     assert th.command_gain is not None and len(th.command_levels) == 3
+    without = replace(scheme, threshold=replace(th, command_gain=None, command_levels=None))
     onset = 10.0
-    result = simulator.run(Scenario(duration=30.0, dt=0.01, seed=21, uncertainty=none,
-                                    sensors=sensors, maneuver=doublet,
-                                    faults=(PLOE(2, onset, math.inf, effectiveness=0.5),)))
-    _, _, detector_alarms = super(type(scheme), scheme).alarms(result)
-    assert not detector_alarms or detector_alarms[0].time - onset > 2.0
-    diagnosis = scheme.diagnose(result)
-    assert diagnosis.detected and 0.0 < diagnosis.detection_time - onset <= 2.0
-    assert diagnosis.alarms[0].residual == scheme.correlation_name
-    assert diagnosis.isolated_actuators == (2,)
-    clean = simulator.run(Scenario(duration=30.0, dt=0.01, seed=22, uncertainty=none,
-                                   sensors=sensors, maneuver=doublet))
-    assert not scheme.diagnose(clean).detected
+    for surface in (1, 2, 3):
+        result = simulator.run(Scenario(
+            duration=30.0, dt=0.01, seed=20 + surface, uncertainty=none, sensors=sensors,
+            maneuver=doublet, faults=(PLOE(surface, onset, math.inf, effectiveness=0.5),)))
+        diagnosis = scheme.diagnose(result)
+        assert diagnosis.detected and 0.0 < diagnosis.detection_time - onset <= 2.0, surface
+        assert diagnosis.isolated_actuators == (surface,)
+        assert diagnosis.alarms[0].residual == scheme.correlation_name
+        alone = without.diagnose(result)  # the detector alone: later
+        assert not alone.detected or alone.detection_time > diagnosis.detection_time + 0.2
+    for k, maneuver in enumerate((doublet, "none")):
+        clean = simulator.run(Scenario(duration=30.0, dt=0.01, seed=30 + k, uncertainty=none,
+                                       sensors=sensors, maneuver=maneuver))
+        assert not scheme.diagnose(clean).detected
 
 
 @needs_jsbsim

@@ -9,11 +9,12 @@ deviations with the sensors' noise (and JSBSim's turbulence, when asked), then
 * false alarms on other fault-free flights (other initial deviations, noise and turbulence
   seeds);
 * on each surface: stuck at +/- 2 deg from trim, a +2 deg bias (no manoeuvre), and a 50 %
-  PLOE under the alpha/beta doublets (a PLOE of a surface that does not move produces no
-  fault signal), each from 10 s in a 30 s flight. The doublets are the HSV's
+  PLOE under doublets (a PLOE of a surface that does not move produces no fault signal),
+  each from 10 s in a 30 s flight. The doublets are the HSV's alpha/beta ones
   (``smofdi.simulation.scenario.MANEUVERS["doublet"]``) times ``doublet_scale`` = 4: 2 deg
   of alpha and 1.2 deg of beta, 0.5 s each way (the HSV's size moves a 737's surfaces by
-  a few hundredths of a degree);
+  a few hundredths of a degree), with bank-angle doublets of ``bank_doublet`` = 8 deg at
+  the alpha ones' times, so that each surface is moved on purpose (see :func:`doublets`);
 
 and a Fig. 4-style figure of the stuck elevator. Everything is written to ``DIR``:
 ``aircraft.json``, ``aircraft.md`` and the figures.
@@ -32,9 +33,9 @@ from .datafiles import json_text, shipped_names
 from .detection.calibration import calibrated_scheme, random_initial_state
 from .faults import PLOE, Bias, Stuck
 from .simulation import Scenario, Sensors, Uncertainty
-from .simulation.scenario import MANEUVERS
+from .simulation.scenario import MANEUVERS, Maneuver, ManeuverComponent
 
-__all__ = ["CaseSettings", "run_aircraft", "AIRCRAFT"]
+__all__ = ["CaseSettings", "run_aircraft", "doublets", "AIRCRAFT"]
 
 #: the shipped aircraft of the cases (``data/aircraft``)
 AIRCRAFT = tuple(shipped_names("aircraft"))
@@ -45,7 +46,8 @@ ONSET = 10.0
 class CaseSettings:
     """Flights of 30 s at 100 Hz; ``calibration_runs`` and ``fault_free_runs`` fault-free
     flights; ``turbulence`` JSBSim's Milspec severity (0 none, 3 light); ``seed``;
-    ``doublet_scale`` the PLOE cases' doublets over the HSV's."""
+    ``doublet_scale`` the PLOE cases' alpha/beta doublets over the HSV's; ``bank_doublet``
+    [deg] their bank-angle doublets (0: none)."""
 
     duration: float = 30.0
     frame_rate: float = 100.0
@@ -54,6 +56,7 @@ class CaseSettings:
     turbulence: int = 0
     seed: int = 2022
     doublet_scale: float = 4.0
+    bank_doublet: float = 8.0
 
 
 def _faults(inputs: tuple[str, ...]):
@@ -65,6 +68,28 @@ def _faults(inputs: tuple[str, ...]):
         yield name, "bias +2 deg", Bias(a, ONSET, math.inf, value=deg), "none"
         yield name, "PLOE 50 %, doublets", PLOE(a, ONSET, math.inf, effectiveness=0.5), \
             "doublet"
+
+
+def doublets(settings: CaseSettings) -> Maneuver:
+    """The PLOE cases' manoeuvre: the HSV's alpha/beta doublets times ``doublet_scale``, and
+    bank-angle doublets of ``bank_doublet`` at the alpha doublets' times.
+
+    The bank doublets move the aileron on purpose. Under turbulence the LQR answers the roll
+    gusts' moment, which acts along the aileron's own column of ``B``, with the aileron:
+    ``u ~ -d / b`` for a disturbance ``d``, so the reconstruction ``g_hat = d / b + (lambda -
+    1) u ~ -u`` whatever ``lambda``. A PLOE then shows only in the part of the command that
+    answers no disturbance. A 50 % aileron PLOE on the F-16 in light turbulence, over four
+    seeds, reached 0.79-1.0 of the command-correlation test's level with the alpha/beta
+    doublets alone (not detected), 0.62-0.77 with 2 deg bank doublets added, and 2.0-2.2
+    with 8 deg (found 1.5 s after onset, no false alarm in 50 flights)."""
+    base = MANEUVERS["doublet"].scaled(settings.doublet_scale)
+    if settings.bank_doublet <= 0:
+        return base
+    starts = sorted({c.start for c in base.components if c.state == "alpha"})
+    bank = math.radians(settings.bank_doublet)
+    return Maneuver(f"{base.name} + bank {settings.bank_doublet:g} deg", base.components
+                    + tuple(ManeuverComponent("doublet", "phi", bank, start=t0, width=0.5)
+                            for t0 in starts))
 
 
 def run_aircraft(name: str, settings: CaseSettings, out: Path | None = None) -> dict:
@@ -79,13 +104,14 @@ def run_aircraft(name: str, settings: CaseSettings, out: Path | None = None) -> 
     sensors = Sensors(noise_std=plant.noise_std, frame_rate=settings.frame_rate)
     calibration, flights = (np.random.default_rng(s) for s in
                             np.random.SeedSequence(settings.seed).spawn(2))
-    doublet = MANEUVERS["doublet"].scaled(settings.doublet_scale)
-    # calibrated on flights with the doublets (the more demanding for false alarms: the
-    # manoeuvre shows the linear model's mismatch); false alarms counted on flights with
-    # and without them, alternately
+    doublet = doublets(settings)
+    # calibrated on flights with and without the doublets, alternately, as the false alarms
+    # are counted: the doublets show the linear model's mismatch, and the flights without
+    # them the small-signal gain the command-correlation test fits
     scheme, simulator = calibrated_scheme(
         loop, runs=settings.calibration_runs, rng=calibration, duration=settings.duration,
-        uncertainty=uncertainty, sensors=sensors, spread=loop.spread, maneuver=doublet)
+        uncertainty=uncertainty, sensors=sensors, spread=loop.spread,
+        maneuver=(doublet, "none"))
 
     def scenario(faults=(), maneuver="none"):
         return Scenario(duration=settings.duration, dt=1.0 / settings.frame_rate,
@@ -146,10 +172,13 @@ def _markdown(reports: list[dict], settings: CaseSettings) -> str:
              + ("no turbulence" if not settings.turbulence else
                 f"JSBSim's Milspec turbulence at severity {settings.turbulence}")
              + f"; faults from {ONSET:g} s; the PLOE cases under alpha/beta doublets of "
-             f"{0.5 * settings.doublet_scale:g} and {0.3 * settings.doublet_scale:g} deg; "
+             f"{0.5 * settings.doublet_scale:g} and {0.3 * settings.doublet_scale:g} deg"
+             + (f" and bank doublets of {settings.bank_doublet:g} deg"
+                if settings.bank_doublet > 0 else "") + "; "
              f"threshold calibrated on "
-             f"{settings.calibration_runs} fault-free flights with those doublets, false "
-             f"alarms counted on {settings.fault_free_runs} others, half with them. Delays "
+             f"{settings.calibration_runs} fault-free flights, half of them with those "
+             f"doublets, false alarms counted on {settings.fault_free_runs} others, half "
+             f"with them. Delays "
              f"in s after the onset; '-' not detected. Seed {settings.seed}; "
              f"`smofdi aircraft --out DIR` reproduces it.", ""]
     for r in reports:

@@ -39,20 +39,25 @@ def random_initial_state(rng: np.random.Generator, spread=INITIAL_SPREAD
 
 
 def calibration_scenarios(runs: int, rng: np.random.Generator, *, duration: float = 20.0,
-                          dt: float = 0.01, maneuver: str = "none",
+                          dt: float = 0.01, maneuver="none",
                           uncertainty: Uncertainty | None = None, spread=INITIAL_SPREAD,
                           sensors=None, trajectory=None) -> list[Scenario]:
     """``runs`` fault-free scenarios with random initial states (and, with ``sensors``,
-    noise seeds) drawn from ``rng``, flying ``trajectory`` (``None``: the fixed point)."""
+    noise seeds) drawn from ``rng``, flying ``trajectory`` (``None``: the fixed point).
+    ``maneuver`` a list or tuple: the runs fly its manoeuvres in turn."""
     if runs < 1:
         raise ValueError(f"calibration needs at least one run, got {runs}")
     uncertainty = uncertainty or Uncertainty()
+    maneuvers = list(maneuver) if isinstance(maneuver, (list, tuple)) else [maneuver]
+    if not maneuvers:
+        raise ValueError("calibration needs at least one manoeuvre, got an empty list")
     scenarios = []
-    for _ in range(runs):
+    for k in range(runs):
         x0 = random_initial_state(rng, spread)
         seed = int(rng.integers(2**31)) if sensors is not None else 0
         scenarios.append(Scenario(duration=duration, dt=dt, initial_state=x0,
-                                  uncertainty=uncertainty, maneuver=maneuver,
+                                  uncertainty=uncertainty,
+                                  maneuver=maneuvers[k % len(maneuvers)],
                                   sensors=sensors, seed=seed, trajectory=trajectory))
     return scenarios
 
@@ -69,7 +74,7 @@ def calibrate(detectors: dict, runner, scenarios, *, false_alarm_rate: float = 0
             for name, detector in detectors.items()}
 
 
-def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver: str = "none",
+def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver="none",
                       duration: float = 20.0, uncertainty: Uncertainty | None = None,
                       false_alarm_rate: float = 0.01, margin: float = 2.0, scheme=None,
                       dt: float = 0.01, spread=INITIAL_SPREAD, sensors=None,

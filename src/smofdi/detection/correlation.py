@@ -28,9 +28,8 @@ detector's threshold, on the largest fault-free ``T_l`` of each flight.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
-
-from .residuals import moving_mean
 
 __all__ = ["command_gain", "correlation_statistic", "command_signals"]
 
@@ -61,11 +60,41 @@ def command_gain(pairs) -> np.ndarray:
     return np.linalg.solve(uu, gu.T).T
 
 
+@numba.njit(cache=True, nogil=True)
+def _statistic(t, left, u, window, out):  # pragma: no cover - compiled
+    """``out[i, c] = |<left u>| / sqrt(<u^2>)``, the means over the samples after ``s`` up to
+    ``i``, ``s`` the first with ``t[s] >= t[i] - window`` (the time weights of
+    :func:`~smofdi.detection.residuals.moving_mean`), summed directly for each window: the
+    running-sum differences of a moving mean lose the quiet windows after a manoeuvre to
+    cancellation (a window power of rounding noise, and a statistic of 1e145)."""
+    count, k = u.shape
+    start = 0
+    for i in range(count):
+        while t[start] < t[i] - window:
+            start += 1
+        for c in range(k):
+            cross = 0.0
+            power = 0.0
+            for j in range(start + 1, i + 1):
+                dt = t[j] - t[j - 1]
+                cross += left[j, c] * u[j, c] * dt
+                power += u[j, c] * u[j, c] * dt
+            span = t[i] - t[start]
+            if i == start or span <= 0.0:  # an empty span: the sample itself
+                cross = left[i, c] * u[i, c]
+                power = u[i, c] * u[i, c]
+                span = 1.0
+            out[i, c] = abs(cross) / np.sqrt(power * span) if power > 0.0 else 0.0
+
+
 def correlation_statistic(t: np.ndarray, g_hat: np.ndarray, u: np.ndarray,
                           gain: np.ndarray, window: float) -> np.ndarray:
-    """``T_l(t)`` of each actuator (module docstring), (T, k)."""
-    left = g_hat - u @ np.asarray(gain, float).T
-    cross = moving_mean(t, left * u, window)
-    power = moving_mean(t, u * u, window)
-    tiny = np.finfo(float).tiny
-    return np.abs(cross) / np.sqrt(np.maximum(power, tiny))
+    """``T_l(t)`` of each actuator (module docstring), (T, k); 0 where the command has
+    not moved over the window."""
+    if window <= 0:
+        raise ValueError(f"window must be positive, got {window}")
+    u = np.ascontiguousarray(u, dtype=float)
+    left = np.ascontiguousarray(g_hat - u @ np.asarray(gain, float).T)
+    out = np.empty_like(u)
+    _statistic(np.ascontiguousarray(t, dtype=float), left, u, float(window), out)
+    return out
