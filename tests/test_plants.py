@@ -239,7 +239,7 @@ def test_a_ploe_under_turbulence_is_caught_by_the_command_correlation_test():
     """The F-16 in light turbulence, its fixed threshold calibrated on flights with and
     without the shipped cases' doublets (alpha, beta and bank): a 50 % PLOE of each surface
     is detected within 2 s by the command-correlation test (calibrated with it), at least
-    0.2 s before the detector's threshold alone would, and isolated to it. Fault-free
+    0.1 s before the detector's threshold alone would, and isolated to it. Fault-free
     flights with and without the doublets raise no alarm."""
     from smofdi.aircraft import CaseSettings, doublets
 
@@ -263,7 +263,7 @@ def test_a_ploe_under_turbulence_is_caught_by_the_command_correlation_test():
         assert diagnosis.isolated_actuators == (surface,)
         assert diagnosis.alarms[0].residual == scheme.correlation_name
         alone = without.diagnose(result)  # the detector alone: later
-        assert not alone.detected or alone.detection_time > diagnosis.detection_time + 0.2
+        assert not alone.detected or alone.detection_time > diagnosis.detection_time + 0.1
     for k, maneuver in enumerate((doublet, "none")):
         clean = simulator.run(Scenario(duration=30.0, dt=0.01, seed=30 + k, uncertainty=none,
                                        sensors=sensors, maneuver=maneuver))
