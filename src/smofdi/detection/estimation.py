@@ -195,9 +195,11 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
         error = math.hypot(max(RECONSTRUCTION_FLOOR, 3.0 * noise), RECONSTRUCTION_RELATIVE * b)
         continuous = abs(b - before) <= 1.25 * abs(r) * LOOKBACK + 3.0 * error
     kind = _classify(fits, moves, float(t[-1] - t[0]), noise_w, continuous)
-    if values is not None and kind in fits:  # its parameters from the other reconstruction
-        X, y = _models(np.asarray(values, float), u_l, t, motion)[kind]
-        fits[kind] = _fit(X, y, w)
+    if kind in fits:  # the chosen kind's model, its parameters from the other reconstruction
+        X, y = _models(g_hat if values is None else np.asarray(values, float), u_l, t,
+                       motion)[kind]
+        if values is not None:
+            fits[kind] = _fit(X, y, w)
     if kind == "stuck":
         (f,), (f_std,), _ = fits["stuck"]
         # where the reconstruction of f drifts over the window (the loop winds the stuck
@@ -205,8 +207,6 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
         # at) so that a linearly growing model error leaves EVIDENCE times less squared
         # residual beyond the noise (one parameter more, not another kind: the sum of
         # squares), the stuck value is that of the window's start: its intercept
-        X, y = _models(np.asarray(values, float) if values is not None else g_hat, u_l, t,
-                       motion)["stuck"]
         (f0, _), (f0_std, _), trend_rms = _fit(np.column_stack([X, t - t[0]]), y, w)
         if EVIDENCE * _beyond(trend_rms, noise_w) ** 2 <= _beyond(fits["stuck"][2], noise_w) ** 2:
             f, f_std = f0, f0_std
@@ -214,7 +214,6 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
                              residuals=residuals)
     if kind == "bias":
         (b,), (b_std,), _ = fits["bias"]
-
         return FaultEstimate("bias", 1.0, 0.0, float(b), float(b_std), n, residuals=residuals)
     if kind == "drift":
         (b, r), (b_std, r_std), _ = fits["drift"]

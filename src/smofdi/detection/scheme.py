@@ -543,16 +543,18 @@ class FDIScheme(_Thresholded):
                       arming_time=s.arming_time + s.correlation_window,
                       persistence=s.persistence, latch=s.latch)
 
-    def correlation_isolation(self, result, start: float, ambiguity: float = 1.5
-                              ) -> Isolation:
+    def correlation_isolation(self, result, start: float, ratio: np.ndarray | None = None,
+                              ambiguity: float = 1.5) -> Isolation:
         """Isolation by the command-correlation test: the actuator whose statistic stands
-        highest over its level, averaged over the isolation window from ``start``. The
-        scores are the level over that mean (smaller is more likely, as the bank's
-        residuals); the confidence ``1 - r_min / r_second`` and the candidates within
-        ``ambiguity`` of the best, as :func:`~smofdi.detection.isolation.isolate`."""
+        highest over its level (``ratio``, :meth:`correlation_ratio`, computed when not
+        given), averaged over the isolation window from ``start``. The scores are the level
+        over that mean (smaller is more likely, as the bank's residuals); the confidence
+        ``1 - r_min / r_second`` and the candidates within ``ambiguity`` of the best, as
+        :func:`~smofdi.detection.isolation.isolate`."""
         t = result.t
+        ratio = self.correlation_ratio(result) if ratio is None else ratio
         inside = (t >= start) & (t <= start + self.settings.isolation_window)
-        mean = np.mean(self.correlation_ratio(result)[inside], axis=0)
+        mean = np.mean(ratio[inside], axis=0)
         actuators = self.detector.unknown_input.actuators
         scores = {a: float(1.0 / max(v, 1e-300)) for a, v in zip(actuators, mean, strict=True)}
         ranked = sorted(scores, key=scores.get)
@@ -561,11 +563,13 @@ class FDIScheme(_Thresholded):
         candidates = tuple(sorted(a for a in ranked if scores[a] <= ambiguity * scores[best]))
         return Isolation(best, float(confidence), candidates, scores)
 
-    def alarms(self, result) -> tuple[np.ndarray, np.ndarray, list[Alarm]]:
-        """The detector's alarms, with the command-correlation test's merged in time order
-        (with ``latch``, only the earliest of the two)."""
+    def alarms(self, result, ratio: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray, list[Alarm]]:
+        """The detector's alarms, with the command-correlation test's (from ``ratio``,
+        :meth:`correlation_ratio`, computed when not given) merged in time order (with
+        ``latch``, only the earliest of the two)."""
         residual, threshold, alarms = super().alarms(result)
-        extra = self.correlation_alarms(result)
+        extra = self.correlation_alarms(result, ratio)
         if extra:
             alarms = sorted(alarms + extra, key=lambda a: a.time)
             if self.settings.latch:
@@ -584,13 +588,16 @@ class FDIScheme(_Thresholded):
         to that fault (the reconfiguration's end of transition), which
         :meth:`second_fault` uses; ``isolation``, the first fault's isolation the
         reconfiguration acted on (the samples after it belong to another loop)."""
-        return self._diagnosis(result, *self.alarms(result), steady_after=steady_after,
-                               known=isolation)
+        ratio = self.correlation_ratio(result)  # the alarms' and the isolation's
+        return self._diagnosis(result, *self.alarms(result, ratio), steady_after=steady_after,
+                               known=isolation, ratio=ratio)
 
     def _diagnosis(self, result, residual, threshold, alarms,
                    steady_after: float | None = None,
-                   known: Isolation | None = None) -> Diagnosis:
-        """Isolate and estimate after the detector's ``alarms``."""
+                   known: Isolation | None = None,
+                   ratio: np.ndarray | None = None) -> Diagnosis:
+        """Isolate and estimate after the detector's ``alarms`` (``ratio``: the
+        command-correlation test's, when the caller has it)."""
         s = self.settings
         t = result.t
         isolation = estimate = lost = second = None
@@ -608,7 +615,7 @@ class FDIScheme(_Thresholded):
                     # each name an actuator; the more confident one is taken (a weak PLOE
                     # leaves the bank's residuals to the disturbance, ambiguous; a bias,
                     # which the loop answers on every surface, can leave the test's)
-                    by_test = self.correlation_isolation(result, start)
+                    by_test = self.correlation_isolation(result, start, ratio)
                     if by_test.confidence > isolation.confidence:
                         isolation = by_test
             if isolation.actuator is not None:
