@@ -271,6 +271,25 @@ def test_a_ploe_under_turbulence_is_caught_by_the_command_correlation_test():
 
 
 @needs_jsbsim
+def test_a_fixed_threshold_calibrates_the_same_from_an_iterator_of_runs():
+    """The command-correlation test is fitted on the same runs as the threshold, so an
+    iterator of calibration runs (read once) gives the threshold a list gives."""
+    from smofdi.detection.calibration import calibration_scenarios
+
+    loop = plant_loop("jsbsim:f16")
+    sensors = Sensors(noise_std=loop.model.noise_std, frame_rate=100.0)
+    scheme, simulator = calibrated_scheme(loop, runs=2, rng=np.random.default_rng(2),
+                                          duration=6.0, uncertainty=Uncertainty.none(3),
+                                          sensors=sensors, spread=loop.spread)
+    runs = simulator.run_batch(calibration_scenarios(
+        3, np.random.default_rng(5), duration=6.0, uncertainty=Uncertainty.none(3),
+        spread=loop.spread, sensors=sensors))
+    listed = scheme.calibrate(runs, adaptive=False).threshold
+    assert listed.command_gain is not None
+    assert scheme.calibrate(iter(runs), adaptive=False).threshold == listed
+
+
+@needs_jsbsim
 def test_the_x15_trims_on_jsbsim_derivatives_and_flies_there():
     """JSBSim's simple trim cannot trim the X-15's rocket (no thrust without a time step);
     smofdi's trim on JSBSim's derivatives finds level flight at Mach 3 and 50,000 ft with the

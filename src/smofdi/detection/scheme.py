@@ -430,6 +430,20 @@ class _Thresholded:
         residual, activity = self.evaluate(result, scale)
         return float(np.max(residual[armed] / (1.0 + activity[armed] / reference)))
 
+    @staticmethod
+    def _calibration_runs(results) -> list:
+        """The completed runs of the fault-free ``results`` (an error names why there is
+        none, or that a run has faults)."""
+        results = list(results)
+        completed = [r for r in results if r.status.value == "completed"]
+        if not completed:
+            why = next((f" (the first ended {r.status.value}: {r.message})" for r in results
+                        if r.message), "")
+            raise ValueError(f"calibration needs at least one completed fault-free run{why}")
+        if any(r.scenario is not None and r.scenario.faults for r in completed):
+            raise ValueError("calibration runs must be fault-free")
+        return completed
+
     def calibrate(self, results, false_alarm_rate: float = 0.01, margin: float = 2.0,
                   adaptive: bool = True, reference: float = 0.01):
         """A copy with a threshold calibrated on fault-free ``results``.
@@ -437,15 +451,7 @@ class _Thresholded:
         ``reference`` [rad] is the command RMS at which the adaptive threshold doubles
         (``inf``: a fixed threshold, as ``adaptive=False``).
         """
-        results = list(results)
-        completed = [r for r in results if r.status.value == "completed"]
-        if not completed:
-            why = next((f" (the first ended {r.status.value}: {r.message})" for r in results
-                        if r.message), "")
-            raise ValueError(f"calibration needs at least one completed fault-free run{why}")
-        results = completed
-        if any(r.scenario is not None and r.scenario.faults for r in results):
-            raise ValueError("calibration runs must be fault-free")
+        results = self._calibration_runs(results)
         ref = reference if adaptive else np.inf
         scale = None
         if self.settings.evaluation == "whitened":
@@ -485,10 +491,10 @@ class FDIScheme(_Thresholded):
         (``adaptive=False`` or ``reference=inf``) also gets the command-correlation test
         (:mod:`smofdi.detection.correlation`), its gain and levels fitted on the same
         runs."""
-        calibrated = super().calibrate(results, false_alarm_rate, margin, adaptive, reference)
+        completed = self._calibration_runs(results)  # (results may be an iterator)
+        calibrated = super().calibrate(completed, false_alarm_rate, margin, adaptive, reference)
         if calibrated.threshold.adaptive:
             return calibrated
-        completed = [r for r in results if r.status.value == "completed"]
         armed = [r.t >= self.settings.arming_time for r in completed]
         signals = [self._command_signals(r) for r in completed]
         gain = command_gain((g[a], u[a]) for (g, u), a in zip(signals, armed, strict=True))
