@@ -370,9 +370,8 @@ class FlightSchedule:
         if tuple(f.name for f in designed) != names:
             raise ValueError(f"the schedule's observers {[f.name for f in designed]} are not "
                              f"the simulator's {list(names)}")
-        vertex, weight = self.weights(scenario.trajectory, self.update_times(frame_times))
+        vertex, weight, x_op, u_op = self.along(scenario.trajectory, frame_times)
         stacks, P2, rho, sigma, shift = self.discrete(period)
-        x_op, u_op = self.operating_point(scenario.trajectory, frame_times)
         m, n = self.K.shape[1], self.K.shape[2]
         a = kernel_array
         return ScheduleRecord(
@@ -385,6 +384,21 @@ class FlightSchedule:
         trajectory = self.condition if trajectory is None else trajectory
         return self.trims.operating_points(*trajectory.at(times))
 
+    def along(self, trajectory: Trajectory | None, times):
+        """What the flight computer holds at each of ``times`` along ``trajectory``: the
+        blend's ``vertex, weight`` (:meth:`weights` at :meth:`update_times`) and the operating
+        point ``x_op, u_op`` (:meth:`operating_point`). The last one asked for in this thread
+        is kept: a run's record and its diagnosis ask for the same (1 ms of a 7 ms run)."""
+        times = np.asarray(times, float)
+        last = getattr(_LAST_ALONG, "value", None)
+        if last is not None and last[0] is self and last[1] is trajectory \
+                and np.array_equal(last[2], times):
+            return last[3]
+        along = (*self.weights(trajectory, self.update_times(times)),
+                 *self.operating_point(trajectory, times))
+        _LAST_ALONG.value = (self, trajectory, times.copy(), along)
+        return along
+
     def loop_record(self, loop: LoopRecord, record: ScheduleRecord) -> LoopRecord:
         """The run's own loop record, at the blend of its first frame."""
         w, v = record.weight[0], record.vertex[0]
@@ -393,7 +407,7 @@ class FlightSchedule:
             kernel_array(np.einsum("k,kij->ij", w, self.K[v])), loop.C, loop.D, loop.bound)
 
 
-_LAST_WEIGHTS = threading.local()
+_LAST_ALONG = threading.local()
 
 #: [s] the window ``[alarm - 1.5, alarm - 0.5]`` whose mean injection and output error (the
 #: blended model's mismatch with the plant: the trim table's and the linear models'
@@ -443,16 +457,8 @@ class ScheduledScheme(FDIScheme):
         return self.simulator()
 
     def _weights(self, result):
-        """The blend's weights at each sample, as the flight computer held them (the last
-        run's kept per thread: a diagnosis asks for them twice)."""
-        last = getattr(_LAST_WEIGHTS, "value", None)
-        if last is not None and last[0] is result.t and last[1] is result.scenario \
-                and last[2] is self.flight:
-            return last[3]
-        weights = self.flight.weights(result.scenario.trajectory,
-                                      self.flight.update_times(result.t))
-        _LAST_WEIGHTS.value = (result.t, result.scenario, self.flight, weights)
-        return weights
+        """The blend's weights at each sample, as the flight computer held them."""
+        return self.flight.along(result.scenario.trajectory, result.t)[:2]
 
     def residual_vector(self, result) -> np.ndarray:
         """The blended detector's ``nu - E2_eta g_hat_eta``: the per-vertex projection
@@ -463,15 +469,29 @@ class ScheduledScheme(FDIScheme):
         columns = uncertainty_columns(self.detector)
         if not columns.size:
             return nu
-        p = nu.shape[1]
+        vertex, weight = self._weights(result)
+        # the blend is held between the schedule's updates: blended once per update
+        change = np.ones(vertex.shape[0], dtype=bool)
+        change[1:] = np.any(weight[1:] != weight[:-1], axis=1) \
+            | np.any(vertex[1:] != vertex[:-1], axis=1)
+        first = np.flatnonzero(change)
+        M = self._uncertainty_projections
+        blended = np.einsum("tk,tkpq->tpq", weight[first], M[vertex[first]])
+        return nu - np.einsum("tpq,tq->tp", blended[np.cumsum(change) - 1], nu)
+
+    @functools.cached_property
+    def _uncertainty_projections(self) -> np.ndarray:
+        """``E2_eta W_eta`` of each vertex's detector, ``(V, p, p)`` (0 where none)."""
+        from .detection.residuals import uncertainty_columns
+
+        columns = uncertainty_columns(self.detector)
+        p = self.detector.C.shape[0]
         M = np.zeros((len(self.schemes), p, p))
         for v, scheme in enumerate(self.schemes):
             if scheme is not None:
                 d = scheme.detector
                 M[v] = d.E2[:, columns] @ d.W[columns]
-        vertex, weight = self._weights(result)
-        blended = np.einsum("tk,tkpq->tpq", weight, M[vertex])
-        return nu - np.einsum("tpq,tq->tp", blended, nu)
+        return M
 
     def diagnose(self, result, steady_after: float | None = None, isolation=None
                  ) -> Diagnosis:
@@ -493,7 +513,7 @@ class ScheduledScheme(FDIScheme):
                 nu, e_y = nu - nu[before].mean(axis=0), e_y - e_y[before].mean(axis=0)
             observers[design.name] = replace(observer, nu=nu, e_y=e_y,
                                              fault_estimate=nu @ design.W.T)
-        _, u_op = self.flight.operating_point(result.scenario.trajectory, result.t)
+        u_op = self.flight.along(result.scenario.trajectory, result.t)[3]
         local_result = replace(result, observers=observers, u_trim=u_op[k], u_op_track=u_op)
         return local._diagnosis(local_result, residual, threshold, alarms, steady_after,
                                 isolation)
