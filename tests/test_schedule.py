@@ -16,6 +16,7 @@ from smofdi.faults import Stuck
 from smofdi.models import Trajectory, parse_trajectory
 from smofdi.schedule import (
     DEFAULT_GRID,
+    DEFAULT_TRIM_GRID,
     EnvelopeGrid,
     ScheduledLoop,
     TrimTable,
@@ -239,6 +240,70 @@ def test_blended_observer_equals_the_local_one_at_a_vertex(model):
     np.testing.assert_allclose(a.x, b.x, atol=1e-10, rtol=0)
     for name in b.observers:
         np.testing.assert_allclose(a.observers[name].nu, b.observers[name].nu, atol=1e-9)
+
+
+def _design_arrays(scheme):
+    return [np.concatenate([d.L.ravel(), d.lmi.P2.ravel(), [d.rho], d.W.ravel()])
+            for d in scheme.observers()]
+
+
+def test_vertex_designs_on_processes_equal_those_in_turn(model, monkeypatch):
+    """design_map forks one process per core for the vertices' designs and the trim table's
+    cells; the schemes and trims are those designed in turn, to the last digit."""
+    import smofdi.schedule as schedule
+
+    grid = EnvelopeGrid((14.0, 15.0), (32000.0, 34000.0))
+    # a trim table of its own (the shared one may hold these cells already)
+    loop = ScheduledLoop.design(model, grid, trim_grid=DEFAULT_TRIM_GRID)
+    cells = [32 * 21 + 8, 32 * 21 + 9, 33 * 21 + 8, 33 * 21 + 9]  # Mach 14-14.125, 32-32.5 km
+    assert loop.trims.missing(cells) == cells
+    forked = schedule_scheme(loop, sensors=FRAMES, trim_cells=cells)
+    used = []
+    real = schedule.design_map
+    monkeypatch.setattr(schedule, "design_map",
+                        lambda f, jobs: used.append(len(jobs)) or real(f, jobs, processes=1))
+    fresh = ScheduledLoop.design(model, grid, trim_grid=loop.trims.grid)
+    in_turn = schedule_scheme(fresh, sensors=FRAMES, trim_cells=cells)
+    assert used == [4 + len(cells)]
+    for a, b in zip(forked.schemes, in_turn.schemes, strict=True):
+        for x, y in zip(_design_arrays(a), _design_arrays(b), strict=True):
+            np.testing.assert_array_equal(x, y)
+    for k in cells:
+        pa, pb = loop.trims.point(k), fresh.trims.solve(k)
+        np.testing.assert_array_equal(np.concatenate([pa.x, pa.u]), np.concatenate([pb.x, pb.u]))
+    assert loop.trims.missing(cells) == []
+
+
+def test_design_map_forks_only_where_it_is_safe(monkeypatch):
+    """With another live thread that is not a daemon, or on one core, the jobs run in turn
+    in this process (a forked child would inherit that thread's locks)."""
+    import os
+    import threading
+    from concurrent import futures
+
+    from smofdi.schedule import design_map
+
+    class NoPool:
+        def __init__(self, *args, **kwargs):
+            raise AssertionError("forked")
+
+    pid = os.getpid()
+    monkeypatch.setattr(futures, "ProcessPoolExecutor", NoPool)
+    assert design_map(lambda job: (job, os.getpid()), [1, 2], processes=1) == [(1, pid), (2, pid)]
+    stop = threading.Event()
+    worker = threading.Thread(target=stop.wait)
+    worker.start()
+    try:
+        assert design_map(lambda job: job * 2, [1, 2, 3], processes=2) == [2, 4, 6]
+    finally:
+        stop.set()
+        worker.join()
+    monkeypatch.undo()
+    # and where it is safe (no other live thread but daemons) it does fork: each job in a
+    # child of this process
+    pids = design_map(lambda job: os.getpid(), [1, 2, 3, 4], processes=2)
+    safe = all(t.daemon for t in threading.enumerate() if t is not threading.current_thread())
+    assert (pid not in pids) if safe else (set(pids) == {pid})
 
 
 def test_scheduled_scheme_flies_the_trajectory_without_alarm_and_isolates(scheduled):

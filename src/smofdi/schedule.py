@@ -43,9 +43,14 @@ checked in simulation (no false alarm along the envelope map).
 from __future__ import annotations
 
 import functools
+import gc
 import math
+import multiprocessing
+import os
+import sys
 import threading
 import warnings
+from concurrent import futures
 from dataclasses import dataclass, field, replace
 
 import cvxpy as cp
@@ -549,20 +554,74 @@ class ScheduledScheme(FDIScheme):
                 "certificates": {name: c.to_dict() for name, c in self.certificates.items()}}
 
 
+def _vertex_job(job, **options):
+    """One job of :func:`schedule_scheme`'s design: ``("scheme", linear, position_limit)``,
+    :func:`~smofdi.detection.scheme.build_scheme` of a vertex, or ``("trim", table, k)``, the
+    trim table's vertex ``k`` (:meth:`TrimTable.solve`)."""
+    if job[0] == "trim":
+        return job[1].solve(job[2])
+    _, linear, position_limit = job
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return build_scheme(linear, position_limit=position_limit, **options)
+
+
+#: the vertex designs being mapped (inherited by forked processes, not pickled to them)
+_MAPPED: list = []
+
+
+def _mapped(k: int):
+    function, jobs = _MAPPED[-1]
+    return function(jobs[k])
+
+
+def design_map(function, jobs: list, processes: int | None = None) -> list:
+    """``[function(job) for job in jobs]``, on forked processes (default one per core) where
+    that is possible and safe, else in turn; the results are the same either way (each
+    design is deterministic). A vertex's LMI syntheses spend their time in cvxpy's Python
+    compilation, which threads would not overlap: on 2 cores the ten vertices of a
+    trajectory campaign take 0.47 s against 0.83 s in turn.
+
+    Forked processes are used on Linux, from a process that is not a daemon (a pool
+    worker), whose other threads, if any, are daemons (a progress monitor, a cluster
+    client's loop): the child only runs the design."""
+    if processes is None:
+        processes = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
+            else (os.cpu_count() or 1)
+    processes = min(processes, len(jobs))
+    forkable = (sys.platform.startswith("linux") and not multiprocessing.current_process().daemon
+                and all(t.daemon for t in threading.enumerate()
+                        if t is not threading.current_thread()))
+    if processes < 2 or not forkable:
+        return [function(job) for job in jobs]
+    _MAPPED.append((function, jobs))
+    # the children's garbage collector leaves the inherited objects alone (a full collection
+    # over them took 0.1 s of each child's first design)
+    gc.freeze()
+    try:
+        with futures.ProcessPoolExecutor(processes,
+                                         mp_context=multiprocessing.get_context("fork")) as pool:
+            return list(pool.map(_mapped, range(len(jobs))))
+    finally:
+        gc.unfreeze()
+        _MAPPED.pop()
+
+
 def schedule_scheme(loop: ScheduledLoop, *, sensors=None, multiple_faults: bool = False,
-                    **options) -> ScheduledScheme:
+                    trim_cells=(), **options) -> ScheduledScheme:
     """The :class:`ScheduledScheme` of ``loop``: :func:`~smofdi.detection.scheme.build_scheme`
-    at every designed vertex (same options everywhere) and the flight schedule."""
-    schemes: list = []
-    for local in loop.loops:
-        if local is None:
-            schemes.append(None)
-            continue
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            schemes.append(build_scheme(local.linear, sensors=sensors,
-                                        position_limit=local.position_limit,
-                                        multiple_faults=multiple_faults, **options))
+    at every designed vertex (same options everywhere) and the flight schedule; the trim
+    table's vertices ``trim_cells`` are trimmed beside the designs (:func:`design_map`)
+    rather than when a flight first needs them."""
+    designed = [k for k, local in enumerate(loop.loops) if local is not None]
+    cells = loop.trims.missing(trim_cells)
+    jobs = [("scheme", loop.loops[k].linear, loop.loops[k].position_limit) for k in designed]
+    done = design_map(functools.partial(_vertex_job, sensors=sensors,
+                                        multiple_faults=multiple_faults, **options),
+                      jobs + [("trim", loop.trims, k) for k in cells])
+    built = dict(zip(designed, done[:len(designed)], strict=True))
+    loop.trims.fill(dict(zip(cells, done[len(designed):], strict=True)))
+    schemes: list = [built.get(k) for k in range(len(loop.loops))]
     reference = schemes[loop.reference()]
     names = [d.name for d in reference.observers()]
     for k, scheme in enumerate(schemes):
@@ -601,9 +660,14 @@ def scheduled_scheme_for(model: HSVModel, trajectory: Trajectory | None, duratio
     trajectory = Trajectory.point(c.mach, c.altitude) if trajectory is None else trajectory
     mach, altitude = trajectory.at(np.union1d(np.linspace(0.0, duration, 401),
                                               [t for t in trajectory.time if t <= duration]))
-    vertices = grid.box_vertices(mach.min() + mach_offset[0], mach.max() + mach_offset[1],
-                                 altitude.min() + altitude_offset[0],
-                                 altitude.max() + altitude_offset[1])
+    box = (mach.min() + mach_offset[0], mach.max() + mach_offset[1],
+           altitude.min() + altitude_offset[0], altitude.max() + altitude_offset[1])
+    vertices = grid.box_vertices(*box)
     loop = ScheduledLoop.design(model, grid, vertices)
     loop.check_vertices(vertices)
-    return schedule_scheme(loop, sensors=sensors, multiple_faults=multiple_faults, **options)
+    try:  # the trim table's vertices the flights will need
+        cells = loop.trims.grid.box_vertices(*box)
+    except ValueError:  # the box leaves the trim table: a flight there names the point
+        cells = []
+    return schedule_scheme(loop, sensors=sensors, multiple_faults=multiple_faults,
+                           trim_cells=cells, **options)

@@ -171,7 +171,26 @@ class TrimTable:
 
     def _trim(self, k: int):
         """Trim vertex ``k`` and stack the trim by vertex for the blend (under the lock)."""
-        point = trim_or_reason(self.model, *self.grid.vertex(k), rebuild=False)[1]
+        return self._stack(k, self.solve(k))
+
+    def solve(self, k: int):
+        """The trim at vertex ``k`` or why there is none, computed (not kept)."""
+        return trim_or_reason(self.model, *self.grid.vertex(k), rebuild=False)[1]
+
+    def missing(self, cells) -> list[int]:
+        """Those of the vertices ``cells`` whose trim is not kept yet."""
+        return [int(k) for k in cells if k not in self._points]
+
+    def fill(self, points: dict) -> None:
+        """Keep ``points`` (vertex -> :meth:`solve`'s result, computed elsewhere: in
+        processes beside the observers' design) where none is kept yet."""
+        with self._lock:
+            for k, point in points.items():
+                if k not in self._points:
+                    self._points[k] = self._stack(k, point)
+
+    def _stack(self, k: int, point):
+        """Stack a trim by vertex for the blend (under the lock); ``point`` back."""
         if not isinstance(point, str):
             if not self._stacked:
                 self._stacked.update(x=np.zeros((self.grid.size, point.x.size)),
