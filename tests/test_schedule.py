@@ -304,6 +304,9 @@ def test_design_map_forks_only_where_it_is_safe(monkeypatch):
     pids = design_map(lambda job: os.getpid(), [1, 2, 3, 4], processes=2)
     safe = all(t.daemon for t in threading.enumerate() if t is not threading.current_thread())
     assert (pid not in pids) if safe else (set(pids) == {pid})
+    # a child that dies leaves the jobs to this process
+    assert design_map(lambda job: os._exit(1) if os.getpid() != pid else job * 3, [1, 2],
+                      processes=2) == [3, 6]
 
 
 def test_scheduled_scheme_flies_the_trajectory_without_alarm_and_isolates(scheduled):

@@ -579,8 +579,8 @@ def design_map(function, jobs: list, processes: int | None = None) -> list:
     """``[function(job) for job in jobs]``, on forked processes (default one per core) where
     that is possible and safe, else in turn; the results are the same either way (each
     design is deterministic). A vertex's LMI syntheses spend their time in cvxpy's Python
-    compilation, which threads would not overlap: on 2 cores the ten vertices of a
-    trajectory campaign take 0.47 s against 0.83 s in turn.
+    compilation, and a trim in scipy's, which threads would not overlap: on 2 cores the ten
+    vertices and 63 trims of the ``trajectory`` campaign take 0.8 s against 1.3 s in turn.
 
     Forked processes are used on Linux, from a process that is not a daemon (a pool
     worker), whose other threads, if any, are daemons (a progress monitor, a cluster
@@ -602,6 +602,8 @@ def design_map(function, jobs: list, processes: int | None = None) -> list:
         with futures.ProcessPoolExecutor(processes,
                                          mp_context=multiprocessing.get_context("fork")) as pool:
             return list(pool.map(_mapped, range(len(jobs))))
+    except futures.BrokenExecutor:  # a child died (killed, out of memory): in turn
+        return [function(job) for job in jobs]
     finally:
         gc.unfreeze()
         _MAPPED.pop()
