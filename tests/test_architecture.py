@@ -11,7 +11,7 @@ ROOT = Path(smofdi.__file__).parent
 
 #: the workflow's stages, earliest first: a module may import its own stage or earlier ones
 STAGES = [
-    {"errors", "validation", "datafiles", "atmosphere", "reporting"},
+    {"errors", "validation", "datafiles", "atmosphere", "reporting", "processes"},
     {"models"},
     {"faults", "plots"},
     {"observers"},

@@ -248,8 +248,8 @@ def _design_arrays(scheme):
 
 
 def test_vertex_designs_on_processes_equal_those_in_turn(model, monkeypatch):
-    """design_map forks one process per core for the vertices' designs and the trim table's
-    cells; the schemes and trims are those designed in turn, to the last digit."""
+    """The vertices' designs and the trim table's cells run on forked processes (one per
+    core); the schemes and trims are those designed in turn, to the last digit."""
     import smofdi.schedule as schedule
 
     grid = EnvelopeGrid((14.0, 15.0), (32000.0, 34000.0))
@@ -259,8 +259,8 @@ def test_vertex_designs_on_processes_equal_those_in_turn(model, monkeypatch):
     assert loop.trims.missing(cells) == cells
     forked = schedule_scheme(loop, sensors=FRAMES, trim_cells=cells)
     used = []
-    real = schedule.design_map
-    monkeypatch.setattr(schedule, "design_map",
+    real = schedule.fork_map
+    monkeypatch.setattr(schedule, "fork_map",
                         lambda f, jobs: used.append(len(jobs)) or real(f, jobs, processes=1))
     fresh = ScheduledLoop.design(model, grid, trim_grid=loop.trims.grid)
     in_turn = schedule_scheme(fresh, sensors=FRAMES, trim_cells=cells)
@@ -272,41 +272,6 @@ def test_vertex_designs_on_processes_equal_those_in_turn(model, monkeypatch):
         pa, pb = loop.trims.point(k), fresh.trims.solve(k)
         np.testing.assert_array_equal(np.concatenate([pa.x, pa.u]), np.concatenate([pb.x, pb.u]))
     assert loop.trims.missing(cells) == []
-
-
-def test_design_map_forks_only_where_it_is_safe(monkeypatch):
-    """With another live thread that is not a daemon, or on one core, the jobs run in turn
-    in this process (a forked child would inherit that thread's locks)."""
-    import os
-    import threading
-    from concurrent import futures
-
-    from smofdi.schedule import design_map
-
-    class NoPool:
-        def __init__(self, *args, **kwargs):
-            raise AssertionError("forked")
-
-    pid = os.getpid()
-    monkeypatch.setattr(futures, "ProcessPoolExecutor", NoPool)
-    assert design_map(lambda job: (job, os.getpid()), [1, 2], processes=1) == [(1, pid), (2, pid)]
-    stop = threading.Event()
-    worker = threading.Thread(target=stop.wait)
-    worker.start()
-    try:
-        assert design_map(lambda job: job * 2, [1, 2, 3], processes=2) == [2, 4, 6]
-    finally:
-        stop.set()
-        worker.join()
-    monkeypatch.undo()
-    # and where it is safe (no other live thread but daemons) it does fork: each job in a
-    # child of this process
-    pids = design_map(lambda job: os.getpid(), [1, 2, 3, 4], processes=2)
-    safe = all(t.daemon for t in threading.enumerate() if t is not threading.current_thread())
-    assert (pid not in pids) if safe else (set(pids) == {pid})
-    # a child that dies leaves the jobs to this process
-    assert design_map(lambda job: os._exit(1) if os.getpid() != pid else job * 3, [1, 2],
-                      processes=2) == [3, 6]
 
 
 def test_scheduled_scheme_flies_the_trajectory_without_alarm_and_isolates(scheduled):

@@ -43,14 +43,9 @@ checked in simulation (no false alarm along the envelope map).
 from __future__ import annotations
 
 import functools
-import gc
 import math
-import multiprocessing
-import os
-import sys
 import threading
 import warnings
-from concurrent import futures
 from dataclasses import dataclass, field, replace
 
 import cvxpy as cp
@@ -70,6 +65,7 @@ from .models.envelope import (
 from .models.hsv import HSVModel
 from .models.trajectory import Trajectory
 from .observers.discrete import discretise, layer_radius
+from .processes import fork_map
 from .simulation.records import LoopRecord, ScheduleRecord, kernel_array
 
 __all__ = ["EnvelopeGrid", "ScheduledLoop", "FlightSchedule", "ScheduledScheme", "TrimTable",
@@ -566,59 +562,20 @@ def _vertex_job(job, **options):
         return build_scheme(linear, position_limit=position_limit, **options)
 
 
-#: the vertex designs being mapped (inherited by forked processes, not pickled to them)
-_MAPPED: list = []
-
-
-def _mapped(k: int):
-    function, jobs = _MAPPED[-1]
-    return function(jobs[k])
-
-
-def design_map(function, jobs: list, processes: int | None = None) -> list:
-    """``[function(job) for job in jobs]``, on forked processes (default one per core) where
-    that is possible and safe, else in turn; the results are the same either way (each
-    design is deterministic). A vertex's LMI syntheses spend their time in cvxpy's Python
-    compilation, and a trim in scipy's, which threads would not overlap: on 2 cores the ten
-    vertices and 63 trims of the ``trajectory`` campaign take 0.8 s against 1.3 s in turn.
-
-    Forked processes are used on Linux, from a process that is not a daemon (a pool
-    worker), whose other threads, if any, are daemons (a progress monitor, a cluster
-    client's loop): the child only runs the design."""
-    if processes is None:
-        processes = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
-            else (os.cpu_count() or 1)
-    processes = min(processes, len(jobs))
-    forkable = (sys.platform.startswith("linux") and not multiprocessing.current_process().daemon
-                and all(t.daemon for t in threading.enumerate()
-                        if t is not threading.current_thread()))
-    if processes < 2 or not forkable:
-        return [function(job) for job in jobs]
-    _MAPPED.append((function, jobs))
-    # the children's garbage collector leaves the inherited objects alone (a full collection
-    # over them took 0.1 s of each child's first design)
-    gc.freeze()
-    try:
-        with futures.ProcessPoolExecutor(processes,
-                                         mp_context=multiprocessing.get_context("fork")) as pool:
-            return list(pool.map(_mapped, range(len(jobs))))
-    except futures.BrokenExecutor:  # a child died (killed, out of memory): in turn
-        return [function(job) for job in jobs]
-    finally:
-        gc.unfreeze()
-        _MAPPED.pop()
-
-
 def schedule_scheme(loop: ScheduledLoop, *, sensors=None, multiple_faults: bool = False,
                     trim_cells=(), **options) -> ScheduledScheme:
     """The :class:`ScheduledScheme` of ``loop``: :func:`~smofdi.detection.scheme.build_scheme`
     at every designed vertex (same options everywhere) and the flight schedule; the trim
     table's vertices ``trim_cells`` are trimmed beside the designs (:func:`design_map`)
-    rather than when a flight first needs them."""
+    rather than when a flight first needs them. The jobs run on forked processes
+    (:func:`smofdi.processes.fork_map`): a vertex's LMI syntheses spend their time in cvxpy's
+    Python compilation and a trim in scipy's, which threads would not overlap; on 2 cores
+    the ten vertices and 63 trims of the ``trajectory`` campaign take 0.8 s against 1.3 s in
+    turn."""
     designed = [k for k, local in enumerate(loop.loops) if local is not None]
     cells = loop.trims.missing(trim_cells)
     jobs = [("scheme", loop.loops[k].linear, loop.loops[k].position_limit) for k in designed]
-    done = design_map(functools.partial(_vertex_job, sensors=sensors,
+    done = fork_map(functools.partial(_vertex_job, sensors=sensors,
                                         multiple_faults=multiple_faults, **options),
                       jobs + [("trim", loop.trims, k) for k in cells])
     built = dict(zip(designed, done[:len(designed)], strict=True))

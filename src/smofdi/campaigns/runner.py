@@ -1,5 +1,6 @@
-"""Running a campaign: locally on threads (default; a stepped plant such as a JSBSim aircraft
-on processes) or on a ``dask.distributed`` cluster.
+"""Running a campaign: locally on processes forked from this one where that is safe, else on
+threads (a stepped plant such as a JSBSim aircraft on processes of its own), or on a
+``dask.distributed`` cluster.
 
 Runs are grouped in chunks; a finished chunk goes to the store at once (see
 :mod:`smofdi.campaigns.store`), so a campaign interrupted anywhere (Ctrl-C, a killed process,
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 import os
 from collections import deque
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import BrokenExecutor, ThreadPoolExecutor
 from pathlib import Path
 
 import pandas as pd
@@ -19,8 +20,9 @@ from tqdm import tqdm
 
 from ..detection.decision import Threshold
 from ..errors import ConfigError
+from ..processes import can_fork, forked_pool, inherited
 from .config import CampaignConfig
-from .context import prepare
+from .context import context, prepare
 from .draws import draw_run
 from .execution import execute_chunk, run_one
 from .store import CampaignStore, chunk_identity, chunk_ids
@@ -43,10 +45,53 @@ SCHEDULER_TIMEOUT = 10.0
 
 
 def _run_local(config, threshold, todo, store, bar, workers, identity_of):
+    """The chunks on ``workers`` forked processes where that is safe
+    (:mod:`smofdi.processes`), else on threads. A run's Python (its set-up, the diagnosis)
+    holds the interpreter's lock, which threads share: the ``realistic`` campaign's 2
+    threads ran 1.5x one, 2 processes 1.9x."""
+    workers = workers or os.cpu_count() or 1
+    if workers > 1 and can_fork():
+        todo = _run_forked(config, threshold, todo, store, bar, workers, identity_of)
+    if todo:
+        _run_threads(config, threshold, todo, store, bar, workers, identity_of)
+
+
+def _forked_rows(specs: list[dict]) -> list[dict]:
+    config, threshold = inherited()
+    return [run_one(config, threshold, spec) for spec in specs]
+
+
+def _run_forked(config, threshold, todo, store, bar, workers, identity_of) -> list:
+    """The chunks on forked processes that inherit the campaign's design and threshold; the
+    runs drawn here, a bounded number of chunks ahead; the chunks left when a child died
+    (killed, out of memory), for the threads."""
+    context(config, threshold)  # built once here, inherited by the children
+    pending: deque = deque()
+    chunks = iter(todo)
+    with forked_pool(workers, (config, threshold)) as pool:
+        while True:
+            while len(pending) < IN_FLIGHT_PER_WORKER * workers:
+                k, r = next(chunks, (None, None))
+                if k is None:
+                    break
+                specs = [draw_run(config, run) for run in r]
+                pending.append((k, r, pool.submit(_forked_rows, specs)))
+            if not pending:
+                return []
+            k, r, future = pending[0]
+            try:
+                rows = future.result()
+            except BrokenExecutor:
+                return [(k, r) for k, r, _ in pending] + list(chunks)
+            pending.popleft()
+            store.write(k, rows, identity_of(k, r))
+            bar.update(len(rows))
+
+
+def _run_threads(config, threshold, todo, store, bar, workers, identity_of):
     # one pool for the whole campaign: workers run ahead into the next chunks while a
     # finished chunk is written, so no thread idles at chunk boundaries; the runs are drawn
     # and submitted chunk by chunk, a bounded number of chunks ahead
-    workers = workers or os.cpu_count() or 1
     pool = ThreadPoolExecutor(max_workers=workers)
     pending: deque = deque()
     chunks = iter(todo)
