@@ -101,6 +101,63 @@ def reference(tmp_path_factory):
     return path, frame
 
 
+def test_forked_workers_give_the_rows_of_one_worker(tmp_path, reference, monkeypatch):
+    """Two workers fork (smofdi.processes) and fly the chunks in their own processes; the
+    rows are those of the campaign flown in turn in this process."""
+    import os
+
+    from smofdi.campaigns import runner
+    from smofdi.processes import can_fork
+
+    path, expected = reference
+    pid = os.getpid()
+    original = runner.run_one
+    log = tmp_path / "pids"
+
+    def logged(config, threshold, spec):
+        with open(log, "a") as handle:  # one short append per run, from any process
+            handle.write(f"{os.getpid()}\n")
+        return original(config, threshold, spec)
+
+    monkeypatch.setattr(runner, "run_one", logged)
+    forked = run_campaign(load_campaign(path), tmp_path / "forked", workers=2, progress=False)
+    where = set(map(int, log.read_text().split()))
+    assert (pid not in where and len(where) == 2) if can_fork() else where == {pid}
+    monkeypatch.undo()
+    single = run_campaign(load_campaign(path), tmp_path / "single", workers=1, progress=False)
+    same_rows(forked, expected)
+    same_rows(single, expected)
+
+
+def test_a_worker_that_dies_leaves_its_chunks_to_threads(tmp_path, reference, monkeypatch):
+    """A forked worker killed mid-campaign (here: it exits on run 5) breaks the pool; the
+    chunks not written yet are flown on threads, every run once, the rows unchanged."""
+    import os
+
+    from smofdi.campaigns import runner
+    from smofdi.processes import can_fork
+
+    if not can_fork():
+        pytest.skip("no forked workers here")
+    path, expected = reference
+    pid = os.getpid()
+    original = runner.run_one
+
+    def dies_on_run_5(config, threshold, spec):
+        if spec["run"] == 5 and os.getpid() != pid:
+            os._exit(1)
+        return original(config, threshold, spec)
+
+    monkeypatch.setattr(runner, "run_one", dies_on_run_5)
+    threads, in_threads = [], runner._run_threads
+    monkeypatch.setattr(runner, "_run_threads",
+                        lambda *a: threads.append(a[2]) or in_threads(*a))
+    frame = run_campaign(load_campaign(path), tmp_path / "broken", workers=2, progress=False)
+    assert threads and any(5 in r for k, r in threads[0])
+    assert list(frame.run) == list(range(12))
+    same_rows(frame, expected)
+
+
 def test_campaign_rows_and_summary(reference):
     _, frame = reference
     assert len(frame) == 12 and sorted(frame.run) == list(range(12))
