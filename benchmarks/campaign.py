@@ -2,7 +2,9 @@
 campaign (the paper's setting: continuous-time observers, ideal sensors) and the
 ``realistic`` one (sensors with noise sampled at 100 Hz, discrete-time observers), the
 ``paper`` one also on a 2-worker local Dask cluster started here, and the projected time of
-a 10,000-run campaign of each (``paper_10000_projected_s``, ``realistic_10000_projected_s``).
+a 10,000-run campaign of each on 2 local workers (``paper_10000_projected_s``,
+``realistic_10000_projected_s``: the preparation, the campaign's fixed cost and 10,000 times
+its cost per run, both from campaigns of ``--runs`` and ``4 --runs`` runs).
 
     python benchmarks/campaign.py [--runs 120] [--rounds 5] [--full]
 
@@ -36,22 +38,32 @@ def timed_campaign(config, runs, **kwargs) -> float:
 
 def throughput(config, runs: int, rounds: int) -> dict:
     """Runs/s on 1 and 2 local workers: both warmed up, then alternating rounds (the VM's two
-    cores are noisy); medians and each round's ratio."""
+    cores are noisy); medians and each round's ratio. Each round also times a campaign of
+    ``4 runs``: the two sizes give each campaign's fixed cost (starting the workers, the
+    first and last chunks) and its cost per run, ``t(N) = fixed + N per_run``."""
     for workers in (1, 2):
         timed_campaign(config, config.chunk_size, workers=workers)
     measured = {1: [], 2: []}
+    fits = {1: [], 2: []}
     for _ in range(rounds):
         for workers in (1, 2):
-            measured[workers].append(runs / timed_campaign(config, runs, workers=workers))
+            short = timed_campaign(config, runs, workers=workers)
+            long = timed_campaign(config, 4 * runs, workers=workers)
+            measured[workers].append(runs / short)
+            per_run = (long - short) / (3 * runs)
+            fits[workers].append((short - runs * per_run, per_run))
     out = {f"throughput_{w}_local": statistics.median(v) for w, v in measured.items()}
     out["scaling_1_to_2"] = out["throughput_2_local"] / out["throughput_1_local"]
     out["throughput_2_local_rounds"] = measured[2]
+    for w, fit in fits.items():
+        out[f"fixed_{w}_local_s"] = statistics.median(f[0] for f in fit)
+        out[f"per_run_{w}_local_s"] = statistics.median(f[1] for f in fit)
     return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--runs", type=int, default=120)
+    parser.add_argument("--runs", type=int, default=120)  # and 4x as many
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--full", action="store_true")
     args = parser.parse_args()
@@ -64,7 +76,8 @@ def main() -> None:
         context(config)
         measured = throughput(config, args.runs, args.rounds)
         results[name] = {"prepare_s": prepare_s, **measured}
-        results[f"{name}_10000_projected_s"] = prepare_s + 10_000 / measured["throughput_2_local"]
+        results[f"{name}_10000_projected_s"] = (prepare_s + measured["fixed_2_local_s"]
+                                                + 10_000 * measured["per_run_2_local_s"])
     from distributed import Client, LocalCluster
 
     config = replace(load_campaign("paper"), runs=10_000)
