@@ -566,8 +566,8 @@ def schedule_scheme(loop: ScheduledLoop, *, sensors=None, multiple_faults: bool 
                     trim_cells=(), **options) -> ScheduledScheme:
     """The :class:`ScheduledScheme` of ``loop``: :func:`~smofdi.detection.scheme.build_scheme`
     at every designed vertex (same options everywhere) and the flight schedule; the trim
-    table's vertices ``trim_cells`` are trimmed beside the designs (:func:`design_map`)
-    rather than when a flight first needs them. The jobs run on forked processes
+    table's vertices ``trim_cells`` are trimmed beside the designs rather than when a flight
+    first needs them. The jobs run on forked processes
     (:func:`smofdi.processes.fork_map`): a vertex's LMI syntheses spend their time in cvxpy's
     Python compilation and a trim in scipy's, which threads would not overlap; on 2 cores
     the ten vertices and 63 trims of the ``trajectory`` campaign take 0.8 s against 1.3 s in
@@ -575,9 +575,9 @@ def schedule_scheme(loop: ScheduledLoop, *, sensors=None, multiple_faults: bool 
     designed = [k for k, local in enumerate(loop.loops) if local is not None]
     cells = loop.trims.missing(trim_cells)
     jobs = [("scheme", loop.loops[k].linear, loop.loops[k].position_limit) for k in designed]
-    done = fork_map(functools.partial(_vertex_job, sensors=sensors,
-                                        multiple_faults=multiple_faults, **options),
-                      jobs + [("trim", loop.trims, k) for k in cells])
+    design = functools.partial(_vertex_job, sensors=sensors, multiple_faults=multiple_faults,
+                               **options)
+    done = fork_map(design, jobs + [("trim", loop.trims, k) for k in cells])
     built = dict(zip(designed, done[:len(designed)], strict=True))
     loop.trims.fill(dict(zip(cells, done[len(designed):], strict=True)))
     schemes: list = [built.get(k) for k in range(len(loop.loops))]
