@@ -290,6 +290,23 @@ def test_scheduled_scheme_flies_the_trajectory_without_alarm_and_isolates(schedu
         assert diagnosis.isolated_actuators == (scenario.faults[0].actuator,)
 
 
+def test_a_flight_flown_again_is_the_same_flight(scheduled):
+    """Runs along the same trajectory share the schedule's blend and operating point
+    (FlightSchedule.along); flying one leaves them as they were: the same scenario flown
+    twice, and after another one, gives the same samples, and the diagnosis's operating
+    point at t = 0 is the trim table's."""
+    scheme, simulator, tr = scheduled
+    first, other = calibration_scenarios(2, np.random.default_rng(5), sensors=FRAMES,
+                                         trajectory=tr)
+    a = simulator.run(first)
+    simulator.run(other)
+    b = simulator.run(first)
+    np.testing.assert_array_equal(a.x, b.x)
+    np.testing.assert_array_equal(a.u_c, b.u_c)
+    _, u_op = scheme.flight.operating_point(tr, [0.0])
+    np.testing.assert_array_equal(scheme.flight.along(tr, b.t)[3][0], u_op[0])
+
+
 def test_single_point_scheme_alarms_on_the_trajectory(loop):
     """The reason for the schedule: the paper's scheme, calibrated at its point, raises an
     alarm along Mach 14 -> 16 without any fault."""

@@ -397,14 +397,18 @@ class FlightSchedule:
             return last[3]
         along = (*self.weights(trajectory, self.update_times(times)),
                  *self.operating_point(trajectory, times))
+        for array in along:  # shared by the runs that fly the same: nobody writes them
+            array.setflags(write=False)
         _LAST_ALONG.value = (self, trajectory, times.copy(), along)
         return along
 
     def loop_record(self, loop: LoopRecord, record: ScheduleRecord) -> LoopRecord:
         """The run's own loop record, at the blend of its first frame."""
         w, v = record.weight[0], record.vertex[0]
+        # copies: the loop's operating point moves along the run (the kernel writes it every
+        # frame), the record's first row stays what it was
         return LoopRecord(
-            kernel_array(record.x_op[0]), kernel_array(record.u_op[0]),
+            np.array(record.x_op[0]), np.array(record.u_op[0]),
             kernel_array(np.einsum("k,kij->ij", w, self.K[v])), loop.C, loop.D, loop.bound)
 
 
