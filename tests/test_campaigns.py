@@ -122,16 +122,20 @@ def test_forked_workers_give_the_rows_of_one_worker(tmp_path, reference, monkeyp
     monkeypatch.setattr(runner, "run_one", logged)
     forked = run_campaign(load_campaign(path), tmp_path / "forked", workers=2, progress=False)
     where = set(map(int, log.read_text().split()))
-    assert (pid not in where and len(where) == 2) if can_fork() else where == {pid}
+    # in the two children (one may, on a loaded machine, take every chunk), never here
+    assert (pid not in where and 1 <= len(where) <= 2) if can_fork() else where == {pid}
     monkeypatch.undo()
     single = run_campaign(load_campaign(path), tmp_path / "single", workers=1, progress=False)
     same_rows(forked, expected)
     same_rows(single, expected)
 
 
-def test_a_worker_that_dies_leaves_its_chunks_to_threads(tmp_path, reference, monkeypatch):
-    """A forked worker killed mid-campaign (here: it exits on run 5) breaks the pool; the
-    chunks not written yet are flown on threads, every run once, the rows unchanged."""
+@pytest.mark.parametrize("dies_on", [0, 5, 11])
+def test_a_worker_that_dies_leaves_its_chunks_to_threads(tmp_path, reference, monkeypatch,
+                                                         dies_on):
+    """A forked worker killed mid-campaign (here: it exits on one run) breaks the pool, found
+    at a result or at the next submission; the chunks not written yet are flown on threads,
+    every run once, the rows unchanged."""
     import os
 
     from smofdi.campaigns import runner
@@ -143,17 +147,17 @@ def test_a_worker_that_dies_leaves_its_chunks_to_threads(tmp_path, reference, mo
     pid = os.getpid()
     original = runner.run_one
 
-    def dies_on_run_5(config, threshold, spec):
-        if spec["run"] == 5 and os.getpid() != pid:
+    def dies(config, threshold, spec):
+        if spec["run"] == dies_on and os.getpid() != pid:
             os._exit(1)
         return original(config, threshold, spec)
 
-    monkeypatch.setattr(runner, "run_one", dies_on_run_5)
+    monkeypatch.setattr(runner, "run_one", dies)
     threads, in_threads = [], runner._run_threads
     monkeypatch.setattr(runner, "_run_threads",
                         lambda *a: threads.append(a[2]) or in_threads(*a))
     frame = run_campaign(load_campaign(path), tmp_path / "broken", workers=2, progress=False)
-    assert threads and any(5 in r for k, r in threads[0])
+    assert threads and any(dies_on in r for k, r in threads[0])
     assert list(frame.run) == list(range(12))
     same_rows(frame, expected)
 

@@ -63,29 +63,31 @@ def _forked_rows(specs: list[dict]) -> list[dict]:
 
 def _run_forked(config, threshold, todo, store, bar, workers, identity_of) -> list:
     """The chunks on forked processes that inherit the campaign's design and threshold; the
-    runs drawn here, a bounded number of chunks ahead; the chunks left when a child died
-    (killed, out of memory), for the threads."""
+    runs drawn here, a bounded number of chunks ahead; the chunks not written when a child
+    died (killed, out of memory: the pool breaks, at a submission or a result), for the
+    threads."""
     context(config, threshold)  # built once here, inherited by the children
     pending: deque = deque()
     chunks = iter(todo)
-    with forked_pool(workers, (config, threshold)) as pool:
-        while True:
-            while len(pending) < IN_FLIGHT_PER_WORKER * workers:
-                k, r = next(chunks, (None, None))
-                if k is None:
-                    break
-                specs = [draw_run(config, run) for run in r]
-                pending.append((k, r, pool.submit(_forked_rows, specs)))
-            if not pending:
-                return []
-            k, r, future = pending[0]
-            try:
+    written: set = set()
+    try:
+        with forked_pool(workers, (config, threshold)) as pool:
+            while True:
+                while len(pending) < IN_FLIGHT_PER_WORKER * workers:
+                    k, r = next(chunks, (None, None))
+                    if k is None:
+                        break
+                    specs = [draw_run(config, run) for run in r]
+                    pending.append((k, r, pool.submit(_forked_rows, specs)))
+                if not pending:
+                    return []
+                k, r, future = pending.popleft()
                 rows = future.result()
-            except BrokenExecutor:
-                return [(k, r) for k, r, _ in pending] + list(chunks)
-            pending.popleft()
-            store.write(k, rows, identity_of(k, r))
-            bar.update(len(rows))
+                store.write(k, rows, identity_of(k, r))
+                written.add(k)
+                bar.update(len(rows))
+    except BrokenExecutor:
+        return [(k, r) for k, r in todo if k not in written]
 
 
 def _run_threads(config, threshold, todo, store, bar, workers, identity_of):
