@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import functools
 import math
+import operator
 import threading
 import warnings
 from dataclasses import dataclass, field, replace
@@ -554,16 +555,11 @@ class ScheduledScheme(FDIScheme):
                 "certificates": {name: c.to_dict() for name, c in self.certificates.items()}}
 
 
-def _vertex_job(job, **options):
-    """One job of :func:`schedule_scheme`'s design: ``("scheme", linear, position_limit)``,
-    :func:`~smofdi.detection.scheme.build_scheme` of a vertex, or ``("trim", table, k)``, the
-    trim table's vertex ``k`` (:meth:`TrimTable.solve`)."""
-    if job[0] == "trim":
-        return job[1].solve(job[2])
-    _, linear, position_limit = job
+def _vertex_scheme(local: ClosedLoop, **options) -> FDIScheme:
+    """:func:`~smofdi.detection.scheme.build_scheme` at one vertex's loop."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return build_scheme(linear, position_limit=position_limit, **options)
+        return build_scheme(local.linear, position_limit=local.position_limit, **options)
 
 
 def schedule_scheme(loop: ScheduledLoop, *, sensors=None, multiple_faults: bool = False,
@@ -578,10 +574,10 @@ def schedule_scheme(loop: ScheduledLoop, *, sensors=None, multiple_faults: bool 
     turn."""
     designed = [k for k, local in enumerate(loop.loops) if local is not None]
     cells = loop.trims.missing(trim_cells)
-    jobs = [("scheme", loop.loops[k].linear, loop.loops[k].position_limit) for k in designed]
-    design = functools.partial(_vertex_job, sensors=sensors, multiple_faults=multiple_faults,
-                               **options)
-    done = fork_map(design, jobs + [("trim", loop.trims, k) for k in cells])
+    tasks = [functools.partial(_vertex_scheme, loop.loops[k], sensors=sensors,
+                               multiple_faults=multiple_faults, **options) for k in designed]
+    tasks += [functools.partial(loop.trims.solve, k) for k in cells]
+    done = fork_map(operator.call, tasks)
     built = dict(zip(designed, done[:len(designed)], strict=True))
     loop.trims.fill(dict(zip(cells, done[len(designed):], strict=True)))
     schemes: list = [built.get(k) for k in range(len(loop.loops))]

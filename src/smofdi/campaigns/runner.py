@@ -56,6 +56,30 @@ def _run_local(config, threshold, todo, store, bar, workers, identity_of):
         _run_threads(config, threshold, todo, store, bar, workers, identity_of)
 
 
+def _in_order(todo, in_flight: int, submit, collect, store, bar, identity_of, written=None):
+    """The chunks of ``todo`` submitted ``in_flight`` ahead (``submit(runs)`` a handle,
+    ``collect(handle)`` its rows), each written to the store in order as it completes; the
+    chunk ids written go to ``written``. One pool serves the whole campaign: the workers run
+    ahead into the next chunks while a finished one is written, so none idles at chunk
+    boundaries, and only the chunks in flight are drawn."""
+    pending: deque = deque()
+    chunks = iter(todo)
+    while True:
+        while len(pending) < in_flight:
+            k, r = next(chunks, (None, None))
+            if k is None:
+                break
+            pending.append((k, r, submit(r)))
+        if not pending:
+            return
+        k, r, handle = pending.popleft()
+        rows = collect(handle)
+        store.write(k, rows, identity_of(k, r))
+        if written is not None:
+            written.add(k)
+        bar.update(len(rows))
+
+
 def _forked_rows(specs: list[dict]) -> list[dict]:
     config, threshold = inherited()
     return [run_one(config, threshold, spec) for spec in specs]
@@ -63,54 +87,27 @@ def _forked_rows(specs: list[dict]) -> list[dict]:
 
 def _run_forked(config, threshold, todo, store, bar, workers, identity_of) -> list:
     """The chunks on forked processes that inherit the campaign's design and threshold; the
-    runs drawn here, a bounded number of chunks ahead; the chunks not written when a child
-    died (killed, out of memory: the pool breaks, at a submission or a result), for the
-    threads."""
+    runs drawn here; the chunks not written when a child died (killed, out of memory: the
+    pool breaks, at a submission or a result), for the threads."""
     context(config, threshold)  # built once here, inherited by the children
-    pending: deque = deque()
-    chunks = iter(todo)
     written: set = set()
     try:
         with forked_pool(workers, (config, threshold)) as pool:
-            while True:
-                while len(pending) < IN_FLIGHT_PER_WORKER * workers:
-                    k, r = next(chunks, (None, None))
-                    if k is None:
-                        break
-                    specs = [draw_run(config, run) for run in r]
-                    pending.append((k, r, pool.submit(_forked_rows, specs)))
-                if not pending:
-                    return []
-                k, r, future = pending.popleft()
-                rows = future.result()
-                store.write(k, rows, identity_of(k, r))
-                written.add(k)
-                bar.update(len(rows))
+            _in_order(todo, IN_FLIGHT_PER_WORKER * workers,
+                      lambda r: pool.submit(_forked_rows, [draw_run(config, run) for run in r]),
+                      lambda future: future.result(), store, bar, identity_of, written)
+        return []
     except BrokenExecutor:
         return [(k, r) for k, r in todo if k not in written]
 
 
 def _run_threads(config, threshold, todo, store, bar, workers, identity_of):
-    # one pool for the whole campaign: workers run ahead into the next chunks while a
-    # finished chunk is written, so no thread idles at chunk boundaries; the runs are drawn
-    # and submitted chunk by chunk, a bounded number of chunks ahead
     pool = ThreadPoolExecutor(max_workers=workers)
-    pending: deque = deque()
-    chunks = iter(todo)
     try:
-        while True:
-            while len(pending) < IN_FLIGHT_PER_WORKER * workers:
-                k, r = next(chunks, (None, None))
-                if k is None:
-                    break
-                pending.append((k, r, [pool.submit(run_one, config, threshold,
-                                                   draw_run(config, run)) for run in r]))
-            if not pending:
-                break
-            k, r, futures = pending.popleft()
-            rows = [f.result() for f in futures]
-            store.write(k, rows, identity_of(k, r))
-            bar.update(len(rows))
+        _in_order(todo, IN_FLIGHT_PER_WORKER * workers,
+                  lambda r: [pool.submit(run_one, config, threshold, draw_run(config, run))
+                             for run in r],
+                  lambda futures: [f.result() for f in futures], store, bar, identity_of)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
@@ -124,22 +121,11 @@ def _run_processes(config, threshold, todo, store, bar, workers, identity_of):
 
     workers = workers or os.cpu_count() or 1
     payload, limits = config.to_dict(), threshold.to_dict()
-    pending: deque = deque()
-    chunks = iter(todo)
     with ProcessPoolExecutor(max_workers=workers,
                              mp_context=multiprocessing.get_context("spawn")) as pool:
-        while True:
-            while len(pending) < IN_FLIGHT_PER_WORKER * workers:
-                k, r = next(chunks, (None, None))
-                if k is None:
-                    break
-                pending.append((k, r, pool.submit(remote_chunk, payload, limits, list(r))))
-            if not pending:
-                break
-            k, r, future = pending.popleft()
-            rows = future.result()
-            store.write(k, rows, identity_of(k, r))
-            bar.update(len(rows))
+        _in_order(todo, IN_FLIGHT_PER_WORKER * workers,
+                  lambda r: pool.submit(remote_chunk, payload, limits, list(r)),
+                  lambda future: future.result(), store, bar, identity_of)
 
 
 def _connect(scheduler: str):
