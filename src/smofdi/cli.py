@@ -732,6 +732,11 @@ def _add_simulation_options(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--multiple-faults", action="store_true",
                        help="add one observer per pair of actuators to the bank, to isolate "
                             "a second fault on another actuator after the first")
+    group.add_argument("--known-nonlinearity", action=argparse.BooleanOptionalAction,
+                       default=None,
+                       help="the observers take the plant's nonlinearity in the measured "
+                            "states and the healthy surfaces' commands (default: with "
+                            "--multiple-faults)")
     group.add_argument("--seed", type=_seed, default=DEFAULT_SEED,
                        help=f"seed of the calibration draws and of the run's sensor noise, "
                             f"from separate streams ({DEFAULT_SEED})")
@@ -842,6 +847,9 @@ def _simulate(args: argparse.Namespace) -> int:
             raise ValueError("--scheduled runs the observers by frames: leave out "
                              "--observer continuous")
 
+        if args.known_nonlinearity:
+            raise ValueError("--known-nonlinearity takes the plant's nonlinearity about one "
+                             "trim point, which --scheduled moves: leave one out")
         scheme = scheduled_scheme_for(model, scenario.trajectory, args.duration,
                                       sensors=scenario.sensors,
                                       multiple_faults=args.multiple_faults)
@@ -853,7 +861,8 @@ def _simulate(args: argparse.Namespace) -> int:
                                           uncertainty=scenario.uncertainty,
                                           sensors=scenario.sensors,
                                           multiple_faults=args.multiple_faults,
-                                          scheme=scheme, trajectory=scenario.trajectory)
+                                          scheme=scheme, trajectory=scenario.trajectory,
+                                          known_nonlinearity=args.known_nonlinearity)
     outcome = None
     if args.ftc:
         from .ftc import FaultTolerantLoop
@@ -918,7 +927,7 @@ def _simulate_plant(args: argparse.Namespace) -> int:
     from .closed_loop import plant_loop
     from .detection.calibration import calibrated_scheme
 
-    for option in ("trajectory", "scheduled", "ftc", "multiple_faults"):
+    for option in ("trajectory", "scheduled", "ftc", "multiple_faults", "known_nonlinearity"):
         if getattr(args, option):
             raise ValueError(f"--{option.replace('_', '-')} is the HSV's; leave it out with "
                              f"--plant {args.plant}")

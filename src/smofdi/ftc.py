@@ -39,7 +39,7 @@ import numpy as np
 import scipy.optimize
 
 from .design.allocation import Reconfiguration, moment_rows, reconfigure, trim_check
-from .simulation.plants import plant_derivative, plant_scratch
+from .simulation.plants import plant_derivative, plant_rates, plant_scratch
 from .simulation.results import SimulationResult, Status
 
 __all__ = ["FTCSettings", "FTCOutcome", "FaultTolerantLoop", "MomentWindow", "attitude_error",
@@ -148,16 +148,6 @@ def until(result: SimulationResult, time: float) -> SimulationResult:
                    u_c=result.u_c[rows], u=result.u[rows],
                    fault_active=result.fault_active[rows], observers=observers,
                    t_end=float(min(result.t_end, time)), u_op_track=track)
-
-
-@numba.njit(cache=True, nogil=True)
-def plant_rates(plant, scratch, x, u):  # pragma: no cover - compiled
-    """``f(x, u)`` of the simulator's compiled plant record, at time 0 (the fixed-condition
-    plants the fault-tolerant loop flies): the model's dynamics without Python's overhead,
-    for the least squares of the attainable-moment check."""
-    out = np.empty(x.shape[0])
-    plant_derivative(plant, scratch, 0.0, x, u, out)
-    return out
 
 
 @numba.njit(cache=True, nogil=True)

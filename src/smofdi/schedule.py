@@ -571,7 +571,14 @@ def schedule_scheme(loop: ScheduledLoop, *, sensors=None, multiple_faults: bool 
     (:func:`smofdi.processes.fork_map`): a vertex's LMI syntheses spend their time in cvxpy's
     Python compilation and a trim in scipy's, which threads would not overlap; on 2 cores
     the ten vertices and 63 trims of the ``trajectory`` campaign take 0.8 s against 1.3 s in
-    turn."""
+    turn. Its observers are linear at each vertex: the compensation of the plant's
+    nonlinearity in the measured states (``known_nonlinearity``) is taken about one trim
+    point, which a schedule moves."""
+    if options.pop("known_nonlinearity", None):
+        raise ValueError("a scheduled flight computer's observers are linear at each vertex: "
+                         "known_nonlinearity needs a single design point (leave out "
+                         "scheduled)")
+    options["known_nonlinearity"] = False
     designed = [k for k, local in enumerate(loop.loops) if local is not None]
     cells = loop.trims.missing(trim_cells)
     tasks = [functools.partial(_vertex_scheme, loop.loops[k], sensors=sensors,

@@ -60,6 +60,8 @@ class CampaignConfig:
     margin: float = 2.0
     sigma: float | None = None  # None: rho / LAYER_GAIN (smofdi.detection.scheme)
     multiple_faults: bool = False  # pair observers in the bank (a second fault)
+    # the observers take the plant's known nonlinearity (None: with multiple_faults)
+    known_nonlinearity: bool | None = None
     kinds: tuple[str, ...] = ("stuck", "ploe")
     actuators: tuple[int, ...] = (1, 2, 3, 4)
     stuck_values: tuple[float, ...] = (0.006,)
@@ -109,6 +111,8 @@ class CampaignConfig:
         payload = asdict(self)
         payload.pop("source")
         payload.pop("runs")
+        if payload["known_nonlinearity"] is None:  # the digests from before the option
+            payload.pop("known_nonlinearity")
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
 
     def to_dict(self) -> dict:
@@ -192,7 +196,8 @@ def _model_table(model: dict, source: str) -> dict:
 
 def _detector_table(det: dict, source: str) -> dict:
     check_keys(det, f"{source} [detector]", set(),
-               {"calibration_runs", "false_alarm_rate", "margin", "sigma", "multiple_faults"})
+               {"calibration_runs", "false_alarm_rate", "margin", "sigma", "multiple_faults",
+                "known_nonlinearity"})
     kw: dict = {}
     if "calibration_runs" in det:
         kw["calibration_runs"] = _integer(det["calibration_runs"], "[detector] calibration_runs", 2)
@@ -206,6 +211,10 @@ def _detector_table(det: dict, source: str) -> dict:
             kw[key] = require_number(det[key], f"[detector] {key}", positive=True)
     _flag(det, "multiple_faults", "[detector]",
           "pair observers in the bank, to isolate a second fault", kw)
+    _flag(det, "known_nonlinearity", "[detector]",
+          "the observers take the plant's nonlinearity in the measured states and the "
+          "healthy surfaces' commands", kw, "linear observers; leave it out: with "
+          "multiple_faults")
     return kw
 
 
@@ -399,12 +408,20 @@ def campaign_from_dict(data: dict, source: str = "<dict>") -> CampaignConfig:
                                  outputs=None if stepped else 4))
     elif stepped:  # a stepped plant runs by frames
         kw["sensor_options"] = (("frame_rate", 100.0),)
+    if stepped and kw.get("known_nonlinearity"):
+        raise ConfigError("[detector] known_nonlinearity = true needs the plant's own "
+                          "model in the observers; a stepped plant has only its "
+                          "linearisation: leave it out")
     if "trajectory" in data:
         kw.update(_trajectory_table(data["trajectory"], source))
         if kw.get("ftc"):
             raise ConfigError("[campaign] ftc = true reconfigures the loop at its design "
                               "point: leave out the [trajectory] table or ftc")
         options = kw.get("sensor_options")
+        if kw.get("scheduled") and kw.get("known_nonlinearity"):
+            raise ConfigError("[detector] known_nonlinearity = true takes the plant's "
+                              "nonlinearity about one trim point, which a scheduled flight "
+                              "computer moves: leave it out or scheduled")
         if kw.get("scheduled") and (not options or not Sensors(**dict(options)).discrete):
             raise ConfigError("[trajectory] scheduled = true runs the flight computer by "
                               "frames: add a [sensors] table with a frame_rate (e.g. "

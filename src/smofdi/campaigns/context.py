@@ -64,7 +64,8 @@ def _stepped_design(config: CampaignConfig) -> CampaignContext:
         raise ConfigError(f"[sensors] {exc} ({plant.name} has {p} outputs)") from None
     scheme = build_scheme(loop.linear, sigma=config.sigma, sensors=config.sensors,
                           position_limit=loop.position_limit,
-                          multiple_faults=config.multiple_faults)
+                          multiple_faults=config.multiple_faults,
+                          known_nonlinearity=False)  # the observers know the linearisation
     return CampaignContext(loop, scheme, scheme.simulator_for(loop))
 
 
@@ -90,7 +91,8 @@ def _design(config: CampaignConfig) -> CampaignContext:
         else:
             scheme = build_scheme(loop.linear, sigma=config.sigma, sensors=config.sensors,
                                   position_limit=loop.position_limit,
-                                  multiple_faults=config.multiple_faults)
+                                  multiple_faults=config.multiple_faults,
+                                  known_nonlinearity=config.known_nonlinearity)
         _DESIGNS[key] = CampaignContext(loop, scheme, scheme.simulator_for(loop))
     return _DESIGNS[key]
 

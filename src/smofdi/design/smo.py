@@ -124,6 +124,10 @@ class SMODesign:
     bounds : the tau, kappa, Theta, rho0 used for rho
     frame_rate : the flight computer's frame rate the boundary layer is designed for
         (``None``: the continuous-time observer of the paper)
+    known_nonlinearity : the observer also takes the plant's nonlinearity in its measured
+        states and in the commands of the surfaces outside its unknown input, ``phi(y, u)``
+        (see :mod:`smofdi.observers.form`; the same gains ``L``, ``G``: the error dynamics
+        the LMIs were solved for lose the known part of the model error)
     """
 
     A: np.ndarray
@@ -146,6 +150,7 @@ class SMODesign:
     bounds: dict = field(default_factory=dict)
     name: str = "smo"
     frame_rate: float | None = None
+    known_nonlinearity: bool = False
 
     @property
     def E2(self) -> np.ndarray:
@@ -158,12 +163,21 @@ class SMODesign:
         return P2 / np.max(np.linalg.eigvalsh(P2))
 
     def observer_form(self) -> ObserverForm:
-        """Eq. (10) as the engine's generic observer (``z = x_hat``)."""
+        """Eq. (10) as the engine's generic observer (``z = x_hat``); with
+        ``known_nonlinearity``, ``x_hat' = ... + phi(y, u)``: ``Bw = I``, ``Ky = L - A C^+``
+        and the surfaces outside the unknown input taken through the plant, their columns
+        left out of ``Bu`` (:mod:`smofdi.observers.form`)."""
         n, p = self.A.shape[0], self.C.shape[0]
+        Bu, Ky, Bw, through = self.B, self.L, None, None
+        if self.known_nonlinearity:
+            m = self.B.shape[1]
+            through = np.array([i + 1 not in self.unknown_input.actuators for i in range(m)])
+            Bu = np.where(through[None, :], 0.0, self.B)
+            Ky, Bw = self.L - self.A @ np.linalg.pinv(self.C), np.eye(n)
         return ObserverForm(
-            F=self.A - self.L @ self.C, Bu=self.B, Ky=self.L, Gn=self.G, Hz=np.eye(n),
+            F=self.A - self.L @ self.C, Bu=Bu, Ky=Ky, Gn=self.G, Hz=np.eye(n),
             Hy=np.zeros((n, p)), C=self.C, P2=self.P2_unit, rho=self.rho, sigma=self.sigma,
-            W=self.W, name=self.name)
+            W=self.W, name=self.name, Bw=Bw, plant_inputs=through)
 
     def to_iosys(self, state_names=None, input_names=None, output_names=None):
         """This observer as a python-control ``NonlinearIOSystem`` block: inputs the

@@ -78,18 +78,21 @@ def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver="no
                       duration: float = 20.0, uncertainty: Uncertainty | None = None,
                       false_alarm_rate: float = 0.01, margin: float = 2.0, scheme=None,
                       dt: float = 0.01, spread=INITIAL_SPREAD, sensors=None,
-                      multiple_faults: bool = False, trajectory=None):
+                      multiple_faults: bool = False, trajectory=None,
+                      known_nonlinearity: bool | None = None):
     """The FDI scheme of ``loop`` (a :class:`smofdi.closed_loop.ClosedLoop`), its threshold
     calibrated on ``runs`` fault-free flights with ``sensors`` (along ``trajectory``, when
     given), and the simulator that carries its observers. With sensors that run the
     observers by frames the scheme is designed for that frame rate; with
     ``multiple_faults`` the bank has pair observers (a second fault on another actuator,
-    :meth:`FDIScheme.second_fault`). The threshold is adaptive with the plant's reference
+    :meth:`FDIScheme.second_fault`) and, unless ``known_nonlinearity`` says otherwise, its
+    observers take the plant's known nonlinearity. The threshold is adaptive with the plant's reference
     (:func:`threshold_reference`). A :class:`smofdi.schedule.ScheduledScheme` given as
     ``scheme`` flies with its own scheduled simulator (``loop`` may then be ``None``)."""
     scheme = scheme or build_scheme(loop.linear, sensors=sensors,
                                     position_limit=loop.position_limit,
-                                    multiple_faults=multiple_faults)
+                                    multiple_faults=multiple_faults,
+                                    known_nonlinearity=known_nonlinearity)
     simulator = scheme.simulator_for(loop)
     scenarios = calibration_scenarios(runs, rng, duration=duration, dt=dt, maneuver=maneuver,
                                       uncertainty=uncertainty, spread=spread,

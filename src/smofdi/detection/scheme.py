@@ -325,8 +325,14 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
 
 
 #: a second fault's alarm needs the first's observer's unmatched residual to step up this
-#: many times over its level one to two windows before
+#: many times over its level ``SECOND_LAG`` to twice that before (or two to four
+#: evaluation windows, if longer): a stuck surface's step grows over a few tenths of a
+#: second as the loop answers it, a model error over seconds
 SECOND_JUMP = 3.0
+#: a first fault has cleared where a healthy surface explains its observer's
+#: reconstruction this many times better than the fault's own estimate does
+CLEARED = 3.0
+SECOND_LAG = 0.5
 
 
 def fault_window_end(t, residual, threshold, start: float, clear_time: float) -> float:
@@ -627,7 +633,7 @@ class FDIScheme(_Thresholded):
             if isolation.actuator is not None:
                 i = isolation.actuator
                 whole = fault_window_end(t, residual, threshold, start, s.clear_time)
-                second = self.second_fault(result, i, start, threshold, steady_after) \
+                second = self.second_fault(result, i, start, steady_after) \
                     if self.pairs else None
                 limit = float(t[-1])
                 if second is not None:
@@ -666,7 +672,7 @@ class FDIScheme(_Thresholded):
             return whitened(t, vector, s.window, self.threshold.scale)
         return evaluate(t, np.linalg.norm(vector, axis=1), s.evaluation, s.window)
 
-    def second_fault(self, result, first: int, start: float, threshold: np.ndarray,
+    def second_fault(self, result, first: int, start: float,
                      steady_after: float | None = None) -> SecondFault | None:
         """A second fault after the first on actuator ``first``.
 
@@ -674,10 +680,17 @@ class FDIScheme(_Thresholded):
         injection ``(I - E2 W) nu`` (evaluated as the detector's residual) is small while
         only that actuator has failed. It also grows when the loop, reacting to the first
         fault, drives the states and the healthy surfaces far from trim, where the linear
-        model no longer holds. So, from ``settings.second_arming`` after the first alarm (the
-        loop's reaction), a second alarm needs the evaluated residual above the detector's
-        threshold *and* :data:`SECOND_JUMP` times above its largest value over the preceding
-        ``lag`` to ``2 lag`` (``lag = 2 window``): a step, not the growth of a model error.
+        model no longer holds: the scheme's observers take the plant's known nonlinearity
+        (``known_nonlinearity``, :mod:`smofdi.observers.form`), which leaves the growth of
+        the unknown input's own surfaces and of the unmeasured states. So, from
+        ``settings.second_arming`` after the first alarm (the loop's reaction), a second
+        alarm needs the evaluated residual above the detector's threshold (adaptive with the
+        commands of the other surfaces: the first's, which the loop winds up, acts neither
+        on the vehicle nor in its observer) *and*
+        :data:`SECOND_JUMP` times above its largest value over the preceding ``step`` to
+        ``2 step`` (``step`` = :data:`SECOND_LAG` or two evaluation windows, if longer): a
+        step, not the growth of a model error. (Two windows, 0.1 s, missed a stuck surface
+        whose step the loop's answer builds up over a few tenths of a second.)
 
         From ``steady_after`` on (a reconfigured loop that holds the vehicle without the
         first surface, so the model error no longer moves), the level may stay high: there a
@@ -686,27 +699,35 @@ class FDIScheme(_Thresholded):
         (Without reconfiguration that test finds a second fault in 29 % of single stuck-flap
         and stuck-rudder runs, from the loop's continuing reaction.)
 
-        The pair observer ``{first, j}`` that then leaves the least unmatched injection over
-        the isolation window isolates ``j`` (as :func:`smofdi.detection.isolation.isolate`
-        does for the single bank; with ``steady_after``, each pair's injection less its mean
-        over that earlier window before the alarm, the part of the model error it had already
-        taken up), and its column ``j`` of ``g_hat`` gives the estimate."""
+        The pair observer ``{first, j}`` whose injection has changed least outside its
+        unknown inputs since before the alarm (each pair's injection less its mean over
+        ``step`` to ``2 step`` before the alarm, or ``lag`` to ``2 lag`` with
+        ``steady_after``: the part of the model error it had already taken up) over the
+        isolation window isolates ``j`` (as :func:`smofdi.detection.isolation.isolate` does
+        for the single bank), and its column ``j`` of ``g_hat`` gives the estimate (of the
+        injection itself without ``steady_after``). Comparing the pairs' whole injections
+        instead chose the pair with the other flap after a stuck flap in 17 of 200
+        ``two-faults`` runs. An alarm at which the first fault has cleared
+        (:meth:`first_cleared`) is none."""
         s = self.settings
         t = result.t
         design = self.bank[first]
         observer = result.observers[design.name]
         unmatched = unmatched_injection(observer, design)
+        others = np.delete(result.u_c, first - 1, axis=1)
+        threshold = self.threshold.values(command_activity(t, others, s.activity_window))
         evaluated = self._evaluated(t, unmatched)
         pairs = {j: self.pairs[tuple(sorted((first, j)))] for j in self.bank
                  if j != first and tuple(sorted((first, j))) in self.pairs}
         if not pairs:
             return None
         lag = 2.0 * s.window
-        k0 = np.searchsorted(t, t - 2.0 * lag)
-        k1 = np.searchsorted(t, t - lag)
-        before = range_max(evaluated, k0, k1)
+        step = max(lag, SECOND_LAG)  # the jump test's
+        before = range_max(evaluated, np.searchsorted(t, t - 2.0 * step),
+                           np.searchsorted(t, t - step))
         jump = evaluated > SECOND_JUMP * before
-        stepped = np.where(jump & (t - 2.0 * lag >= start), threshold, np.inf)
+        stepped = np.where(jump & (t - 2.0 * step >= start), threshold, np.inf)
+        k1 = np.searchsorted(t, t - lag)
         steady = np.zeros(t.size, dtype=bool) if steady_after is None \
             else t - 2.0 * lag >= max(steady_after, start)
         if np.any(steady):
@@ -718,23 +739,57 @@ class FDIScheme(_Thresholded):
         if not alarms:
             return None
         alarm = alarms[0]
-        results = {j: result.observers[d.name] for j, d in pairs.items()}
+        raw = {j: result.observers[d.name] for j, d in pairs.items()}
         onset = min(int(np.searchsorted(t, alarm.onset)), t.size - 1)
-        window = (t >= alarm.onset - 2.0 * lag) & (t < alarm.onset - lag)
-        if steady[onset] and np.any(window):
+        base = lag if steady[onset] else step
+        window = (t >= alarm.onset - 2.0 * base) & (t < alarm.onset - base)
+        changes = dict(raw)
+        if np.any(window):  # what each pair had taken up before the alarm
             for j, pair in pairs.items():
-                nu = results[j].nu - results[j].nu[window].mean(axis=0)
-                results[j] = replace(results[j], nu=nu, fault_estimate=nu @ pair.W.T)
-        isolation = isolate(t, results, pairs, alarm.onset, s.isolation_window,
+                nu = raw[j].nu - raw[j].nu[window].mean(axis=0)
+                changes[j] = replace(raw[j], nu=nu, fault_estimate=nu @ pair.W.T)
+        isolation = isolate(t, changes, pairs, alarm.onset, s.isolation_window,
                             smoothing=self._smoothing)
         j = isolation.actuator
         if j is None:
             return None
         pair = pairs[j]
+        if self.first_cleared(result, first, start, alarm.onset, pair, raw[j]):
+            return None
+        results = changes if steady[onset] else raw
         estimate, lost = window_estimate(pair, results[j], result, j,
                                          pair.unknown_input.actuators.index(j), alarm.time,
                                          alarm.time + s.estimation_window, s)
         return SecondFault(alarm, j, isolation, estimate, lost)
+
+    def first_cleared(self, result, first: int, start: float, onset: float, pair,
+                      observer) -> bool:
+        """Whether the first fault, on actuator ``first`` from the alarm at ``start``, has
+        cleared at ``onset`` rather than a second one begun: over the isolation window from
+        ``onset`` the isolating ``pair`` observer's reconstruction of ``first``, ``g_hat``,
+        is :data:`CLEARED` times closer (RMS) to a healthy surface's, ``0``, than to what the
+        first fault's estimate over its first look predicts, ``(lambda - 1) u_l + offset +
+        rate (t - start)``. A stuck surface that is released moves to the command the loop
+        had wound up, and the plant's response to that deflection leaves the first's
+        observer an unmatched injection (a step, as a second fault's): in 44 of 163 single
+        stuck faults with the pair bank, all at the fault's end. (The first's own observer
+        cannot tell: a second fault outside its unknown input corrupts its reconstruction.)"""
+        s = self.settings
+        t = result.t
+        rows = np.flatnonzero((t >= onset) & (t < onset + s.isolation_window))
+        rows = rows[rows < t.size - 1]
+        if rows.size < 3:
+            return False
+        estimate, _ = self.estimate(result, first, start, start + s.estimation_window)
+        if not np.isfinite(estimate.offset):
+            return False
+        column = pair.unknown_input.actuators.index(first)
+        g_hat = pair.equivalent_input(observer.nu[rows], observer.e_y[rows])[:, column]
+        lam = estimate.lam if np.isfinite(estimate.lam) else 1.0
+        predicted = ((lam - 1.0) * result.u_c[rows, first - 1] + estimate.offset
+                     + estimate.rate * (t[rows] - start))
+        return bool(CLEARED * np.sqrt(np.mean(g_hat ** 2))
+                    < np.sqrt(np.mean((g_hat - predicted) ** 2)))
 
     def sliding_held(self, result, actuator: int) -> np.ndarray:
         """(T,) :func:`sliding_held` of the bank observer of ``actuator``."""
@@ -793,7 +848,8 @@ def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = No
                  solver: str | None = None, decay_rate: float | str | None = "auto",
                  pole_radius: float = 20.0, sensors=None,
                  position_limit: float = DEFAULT_POSITION_LIMIT,
-                 multiple_faults: bool = False) -> FDIScheme:
+                 multiple_faults: bool = False,
+                 known_nonlinearity: bool | None = None) -> FDIScheme:
     """The scheme for a linear design model (``A, B, C, D`` attributes).
 
     The detector takes the largest feasible unknown-input set that includes ``eta`` (the
@@ -823,8 +879,16 @@ def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = No
     outputs meet the matching condition (``q <= p``), and the pairs' invariant zeros are
     checked like every design's (none are unstable on the shipped model); it finds a second
     fault on another actuator after the first (:meth:`FDIScheme.second_fault`).
+
+    With ``known_nonlinearity`` (default: with ``multiple_faults``) every SMO also takes the
+    plant's nonlinearity in its measured states (:mod:`smofdi.observers.form`): without it a
+    first stuck flap lets the loop carry alpha 0.02 rad from trim within 2 s, where the
+    pitching moment's curvature alone leaves the first observer an unmatched injection
+    above the threshold, and a second fault is no longer seen as a step.
     """
     A, B, C, D = linear.A, linear.B, linear.C, linear.D
+    if known_nonlinearity is None:
+        known_nonlinearity = multiple_faults
     if decay_rate == "auto":
         decay_rate = NOISY_DECAY if _noisy(sensors) else IDEAL_DECAY
     if not (np.isfinite(position_limit) and position_limit > 0):
@@ -841,8 +905,9 @@ def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = No
     def design(spec: str, name: str) -> SMODesign:
         choice = parse_unknown_input(spec, B.shape[1])
         tau = fault_bound(choice, position_limit, given["kappa"])
-        return design_smo(A, B, C, D, unknown_input=choice.spec(), name=name,
-                          bounds={"tau": tau, **given}, **options)
+        smo = design_smo(A, B, C, D, unknown_input=choice.spec(), name=name,
+                         bounds={"tau": tau, **given}, **options)
+        return replace(smo, known_nonlinearity=True) if known_nonlinearity else smo
 
     detector = design(detector_input or _choose_detector_input(A, B, C, D), "smo")
     unavailable: dict = {}

@@ -8,13 +8,15 @@ taken as linear between ``y_j`` and ``y_{j+1}`` (first-order hold, causal: the u
 when ``y_{j+1}`` arrives). Integrating exactly:
 
 .. math::
-    z_{j+1} = \\Phi z_j + G_u u_j + G_{y0} y_j + G_{y1} y_{j+1} + G_n \\nu_j,
+    z_{j+1} = \\Phi z_j + G_u u_j + G_{y0} y_j + G_{y1} y_{j+1} + G_n \\nu_j
+        \\; (+ G_w \\psi(y_j)),
     \\qquad \\Phi = e^{F T}
 
 with the ``G`` from one block exponential (Van Loan): for ``w`` linear over the frame,
 ``exp([[F, B, 0], [0, 0, I/T], [0, 0, 0]] T) = [[Phi, Gamma0, Gamma1], ...]`` gives
 ``z(T) = Phi z + (Gamma0 - Gamma1) w_j + Gamma1 w_{j+1}``. As ``T -> 0`` the update is the
-continuous observer's (tested).
+continuous observer's (tested). A form that compensates the plant's nonlinearity in its
+measured states (``Bw``) holds ``psi(y_j)`` over the frame as it holds the command.
 
 **Boundary layer at a frame rate.** In the SMO's canonical coordinates the output error
 obeys ``e2' = l_v e2 + E2 g - nu`` (proof of Theorem 1), and inside the boundary layer
@@ -60,6 +62,7 @@ class DiscreteForm:
     Gy0: np.ndarray
     Gy1: np.ndarray
     Gn: np.ndarray
+    Gw: np.ndarray | None = None
 
     @property
     def name(self) -> str:
@@ -80,7 +83,8 @@ def discretise(form: ObserverForm, period: float) -> DiscreteForm:
     if not (np.isfinite(period) and period > 0):
         raise ValueError(f"the frame period must be positive, got {period}")
     nz, m, p = form.nz, form.Bu.shape[1], form.Ky.shape[1]
-    B = np.hstack([form.Bu, form.Ky, form.Gn])
+    held = [form.Bu, form.Ky, form.Gn] + ([form.Bw] if form.Bw is not None else [])
+    B = np.hstack(held)
     k = B.shape[1]
     M = np.zeros((nz + 2 * k, nz + 2 * k))
     M[:nz, :nz] = form.F
@@ -91,8 +95,9 @@ def discretise(form: ObserverForm, period: float) -> DiscreteForm:
     Gu = Gamma0[:, :m]
     Gy0 = Gamma0[:, m:m + p] - Gamma1[:, m:m + p]
     Gy1 = Gamma1[:, m:m + p]
-    Gn = Gamma0[:, m + p:]
-    return DiscreteForm(form, float(period), Phi, Gu, Gy0, Gy1, Gn)
+    Gn = Gamma0[:, m + p:m + 2 * p]
+    Gw = Gamma0[:, m + 2 * p:] if form.Bw is not None else None
+    return DiscreteForm(form, float(period), Phi, Gu, Gy0, Gy1, Gn, Gw)
 
 
 def boundary_layer(rho: float, a: float, period: float, safety: float = SAFETY) -> float:

@@ -11,6 +11,26 @@ Kalman, unknown-input) is a linear system driven by the command ``u_c`` and the 
 
 with ``rho = 0`` for observers without a switching term. All signals are deviations from the
 trim point. The fault estimate is ``g_hat = W nu`` when the observer gives one.
+
+**The plant's known nonlinearity.** A form with ``Bw`` adds ``Bw psi(y, u_c)`` to
+``z'``, the nominal plant's rates at what the observer knows, the measured states (the
+unmeasured ones at trim, ``x_m = x_op + C^+ y``) and the commands of the surfaces it takes
+through the plant (``plant_inputs``, those outside its unknown input):
+
+.. math::
+    \\psi(y, u_c) = f(x_m, u_{op}) - f(x_{op}, u_{op})
+        + \\sum_{i \\in \\text{plant inputs}} \\left[f(x_m, u_{op} + u_{c,i} e_i) - f(x_m, u_{op})\\right]
+
+(the surfaces' effects add up in the aerodynamic model). For a sliding mode observer
+``Bw = I``, ``K_y = L - A C^+`` and ``B_u`` without the plant inputs' columns, so that its
+model is ``x' = A x + B u + phi(y, u)`` with ``phi`` the part of the plant's nonlinearity
+that the measurement and the healthy surfaces' commands give, known and compensated, as
+sliding mode observers do for ``x' = A x + B u + phi(y, u)`` with a known ``phi`` (Edwards
+& Spurgeon, *Sliding Mode Control: Theory and Applications*, 1998). The error dynamics
+keep only the remainder's dependence on the unmeasured states and on the surfaces of the
+unknown input. (On the winged-cone the pitching moment's curvature in ``alpha`` alone is
+0.013 rad/s^2 at 0.02 rad from trim, and a rudder deflected 0.1 rad adds 0.009 rad/s^2 in
+pitch: as much as a 0.006 rad flap fault.)
 """
 
 from __future__ import annotations
@@ -35,6 +55,8 @@ class ObserverForm:
     rho, sigma : float   switching gain and boundary layer of eq. (11)
     W : (q, p) or None   reconstruction ``g_hat = W nu``
     name : str
+    Bw : (nz, n) or None   how ``psi(y, u_c)`` enters ``z'`` (``None``: the linear observer)
+    plant_inputs : (m,) bool or None   the surfaces taken through the plant in ``psi``
     """
 
     F: np.ndarray
@@ -49,6 +71,8 @@ class ObserverForm:
     sigma: float
     W: np.ndarray | None = None
     name: str = "observer"
+    Bw: np.ndarray | None = None
+    plant_inputs: np.ndarray | None = None
 
     @property
     def nz(self) -> int:
@@ -103,6 +127,10 @@ def observer_iosys(form: ObserverForm, state_names=None, input_names=None, outpu
     """
     import control
 
+    if form.Bw is not None:
+        raise ValueError(f"observer {form.name!r} takes the plant's known nonlinearity, which a "
+                         f"python-control block does not have: design it without "
+                         f"(known_nonlinearity=False)")
     n, p = form.Hz.shape[0], form.C.shape[0]
     m, nz = form.Bu.shape[1], form.nz
     ys = list(output_names) if output_names is not None else [f"y[{i}]" for i in range(p)]

@@ -188,6 +188,8 @@ def observers_rhs(s, offset, uc, y, bank, ws, ds, signals, derivative, record
         if not derivative:
             offset += nz
             continue
+        if bank.nonlinear[o]:
+            _observer_nonlinearity(bank, o, ws)
         for q in range(nz):  # eq. (10) in observer form
             acc = 0.0
             for qq in range(nz):
@@ -199,8 +201,69 @@ def observers_rhs(s, offset, uc, y, bank, ws, ds, signals, derivative, record
             if orho[o] > 0.0:
                 for r in range(p):
                     acc += Gn[o, q, r] * nu[r]
+            if bank.nonlinear[o]:  # the plant's known nonlinearity
+                for i in range(bank.Bw.shape[2]):
+                    acc += bank.Bw[o, q, i] * ws.psio[i]
             ds[offset + q] = acc
         offset += nz
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def takes_known_rates(bank):  # pragma: no cover
+    """Whether an observer of the bank takes the plant's known nonlinearity."""
+    for o in range(bank.nonlinear.shape[0]):
+        if bank.nonlinear[o]:
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def measured_nonlinearity(bank, t, x_op, u_op, y, u, ws):  # pragma: no cover
+    """The nominal plant's rates that the observers of the bank take
+    (:mod:`smofdi.observers.form`): at ``x_m = x_op + C^+ y``, ``ws.psi = f(x_m, u_op) -
+    f(x_op, u_op)`` and, for each surface ``i`` an observer takes through the plant,
+    ``ws.psiu[i] = f(x_m, u_op + u_i e_i) - f(x_m, u_op)``. A call, not inlined: the
+    plant's code inlined once more into the stepping loop trips numba's pedantic scope
+    check."""
+    Cp, xr, ur, psi = bank.Cp, ws.xr, ws.ur, ws.psi
+    n, m = x_op.shape[0], u_op.shape[0]
+    for j in range(n):
+        acc = x_op[j]
+        for r in range(y.shape[0]):
+            acc += Cp[j, r] * y[r]
+        xr[j] = acc
+    for i in range(m):
+        ur[i] = u_op[i]
+    for k in range(-1, m):  # k = -1: at u_op; then each surface taken through the plant
+        if k >= 0:
+            taken = False
+            for o in range(bank.nonlinear.shape[0]):
+                if bank.nonlinear[o] and bank.plant_inputs[o, k] > 0.0:
+                    taken = True
+            if not taken:
+                continue
+            ur[k] = u_op[k] + u[k]
+        row = psi if k < 0 else ws.psiu[k]
+        plant_derivative(bank.plant, ws.nominal, t, xr, ur, row)  # one inlined call site
+        if k >= 0:
+            ur[k] = u_op[k]
+            for j in range(n):
+                row[j] -= psi[j]
+    for j in range(n):
+        psi[j] -= bank.f0[j]
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _observer_nonlinearity(bank, o, ws):  # pragma: no cover
+    """``ws.psio``: the rates observer ``o`` takes from the plant, ``psi + sum_i psiu[i]``
+    over the surfaces it takes through the plant."""
+    psio = ws.psio
+    for j in range(psio.shape[0]):
+        acc = ws.psi[j]
+        for i in range(bank.plant_inputs.shape[1]):
+            if bank.plant_inputs[o, i] > 0.0:
+                acc += ws.psiu[i, j]
+        psio[j] = acc
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -355,6 +418,8 @@ def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank
             y[r] = acc
             signals.y[r] = acc
     if bank is not None:
+        if derivative and takes_known_rates(bank):
+            measured_nonlinearity(bank, t, x_op, u_op, ws.y, uc, ws)
         observers_rhs(s, n + (m if has_actuator else 0), uc, ws.y, bank, ws, ds, signals,
                       derivative, mode != DERIVATIVE)
 
@@ -502,9 +567,15 @@ def frame_update(j, t, s, exo, loop, scenario, actuators, frames, ws, signals): 
             z[i] = acc
     else:
         z, znew = frames.z, frames.znew
+        # psi of the last frame's measurement and command, held over the frame (Gw in
+        # bank.Bw)
+        if takes_known_rates(bank):
+            measured_nonlinearity(bank, t, x_op, u_op, frames.y_prev, frames.u_prev, ws)
         offset = 0
         for o in range(bank.nz.shape[0]):
             nz = bank.nz[o]
+            if bank.nonlinear[o]:
+                _observer_nonlinearity(bank, o, ws)
             for q in range(nz):
                 acc = 0.0
                 for qq in range(nz):
@@ -514,6 +585,9 @@ def frame_update(j, t, s, exo, loop, scenario, actuators, frames, ws, signals): 
                 for r in range(p):
                     acc += (bank.Ky[o, q, r] * frames.y_prev[r] + frames.Ky1[o, q, r] * y[r]
                             + bank.Gn[o, q, r] * frames.nu[o, r])
+                if bank.nonlinear[o]:
+                    for i in range(bank.Bw.shape[2]):
+                        acc += bank.Bw[o, q, i] * ws.psio[i]
                 znew[offset + q] = acc
             offset += nz
         for i in range(offset):

@@ -50,7 +50,7 @@ from ..observers.form import Observer, ObserverForm, step_limit
 from ..validation import as_matrix
 from .allocation import MAX_VARIABLES
 from .core import STATUS_DIVERGED, integrate, method_record
-from .plants import HSVPlant, TrajectoryHSVPlant, plant_scratch
+from .plants import HSVPlant, TrajectoryHSVPlant, plant_rates, plant_scratch
 from .records import (
     ActuatorRecord,
     ExogenousRecord,
@@ -180,7 +180,11 @@ def pack_loop(plant: tuple, *, x_op, u_op, K, C, D, bound, actuators: ActuatorRe
     p = C.shape[0]
     bound = kernel_array(np.broadcast_to(np.asarray(bound, float), (n,)))
     forms = observer_forms(observers, n, m, p)
-    bank = pack_observers(forms, n, m, p) if forms else None
+    # the observers that compensate the plant's nonlinearity in the measured states take
+    # it about the trim point: f0 = f(x_op, u_op) of the nominal plant
+    f0 = plant_rates(plant, plant_scratch(plant), x_op, u_op) \
+        if any(f.Bw is not None for f in forms) else np.zeros(n)
+    bank = pack_observers(forms, n, m, p, plant, C, f0) if forms else None
     # observers start from the first measurement: z(0) = Hz^+ (C^+ - Hy) y(0)
     z0_maps = tuple(np.linalg.pinv(f.Hz) @ (np.linalg.pinv(f.C) - f.Hy) for f in forms)
     return PackedLoop(plant, LoopRecord(x_op, u_op, K, C, D, bound), actuators, bank, forms,
@@ -417,8 +421,10 @@ class ClosedLoopRunner(BatchRunner):
                         f"at that frame (spectral radius {radius:.3g} >= 1), so the injection "
                         f"chatters; design it for the frame rate (design_smo(..., "
                         f"frame_rate={1 / period:g}) or build_scheme(..., sensors=...))")
-            stand_ins = [replace(d.form, F=d.Phi, Bu=d.Gu, Ky=d.Gy0, Gn=d.Gn) for d in forms]
-            bank = pack_observers(stand_ins, pk.n, pk.m, pk.p)
+            stand_ins = [replace(d.form, F=d.Phi, Bu=d.Gu, Ky=d.Gy0, Gn=d.Gn, Bw=d.Gw)
+                         for d in forms]
+            bank = pack_observers(stand_ins, pk.n, pk.m, pk.p, pk.plant, pk.loop.C,
+                                  pk.bank.f0 if pk.bank is not None else np.zeros(pk.n))
             nz = bank.F.shape[1]
             Ky1 = np.zeros((len(forms), nz, pk.p))
             for o, d in enumerate(forms):
@@ -606,11 +612,11 @@ def _buffers(pk: PackedLoop, plant, observers: int, ns: int, method: Tableau):
     cache = getattr(_THREAD, "buffers", None)
     if cache is None:
         cache = _THREAD.buffers = {}
-    key = (type(plant), pk.n, pk.m, pk.p, pk.h, observers, ns, method.A.shape[0],
-           method.P.shape[1])
+    key = (type(plant), type(pk.plant), pk.n, pk.m, pk.p, pk.h, observers, ns,
+           method.A.shape[0], method.P.shape[1])
     if key not in cache:
         cache[key] = buffers(pk.n, pk.m, pk.p, pk.h, observers, ns, method.A.shape[0],
-                             method.P.shape[1], plant_scratch(plant))
+                             method.P.shape[1], plant_scratch(plant), plant_scratch(pk.plant))
     return cache[key]
 
 

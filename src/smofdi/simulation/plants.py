@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numba
 import numpy as np
 from numba.extending import overload
 
@@ -25,7 +26,7 @@ from ..models.aero import TermTable
 from ..models.hsv import P_RATE, hsv_rhs, hsv_rhs_scaled, rhs_scratch
 
 __all__ = ["HSVPlant", "TrajectoryHSVPlant", "TrajectoryScratch", "LinearPlant", "LinearScratch",
-           "plant_derivative", "plant_scratch"]
+           "plant_derivative", "plant_scratch", "plant_rates"]
 
 
 class HSVPlant(NamedTuple):
@@ -114,3 +115,12 @@ def _plant_derivative(plant, scratch, t, x, u, out):  # pragma: no cover - compi
                 out[j] = acc
         return linear
     return None
+
+
+@numba.njit(cache=True, nogil=True)
+def plant_rates(plant, scratch, x, u):  # pragma: no cover - compiled
+    """``f(x, u)`` of a compiled plant record at time 0 (a fixed-condition plant) from
+    Python: the model's dynamics without Python's overhead."""
+    out = np.empty(x.shape[0])
+    plant_derivative(plant, scratch, 0.0, x, u, out)
+    return out

@@ -258,7 +258,12 @@ class ObserverBank(NamedTuple):
     ``e_y = Ey y - Ez z`` without forming xhat. ``Hz, Hy, Ey, Ez`` are kept by their
     non-zero entries: for a sliding mode observer (``Hz = I``, ``Hy = 0``) they are the
     identity, zero, the identity and a selection of the measured states, so ``e_y`` costs
-    ``p`` subtractions instead of ``p (p + nz)`` products, and ``xhat`` a copy of ``z``."""
+    ``p`` subtractions instead of ``p (p + nz)`` products, and ``xhat`` a copy of ``z``.
+
+    The nominal plant's rates ``psi(y, u)`` (:mod:`smofdi.observers.form`) enter the
+    observers that ``nonlinear`` marks through ``Bw (observers, nz, n)``, with the surfaces
+    each takes through the plant marked in ``plant_inputs (observers, m)``; ``plant`` is the
+    nominal plant record they are evaluated on, ``Cp = C^+``, ``f0 = f(x_op, u_op)``."""
 
     F: np.ndarray
     Bu: np.ndarray
@@ -272,6 +277,12 @@ class ObserverBank(NamedTuple):
     rho: np.ndarray
     sigma: np.ndarray
     nz: np.ndarray
+    Bw: np.ndarray
+    nonlinear: np.ndarray
+    plant_inputs: np.ndarray
+    Cp: np.ndarray
+    f0: np.ndarray
+    plant: tuple
 
 
 class Workspace(NamedTuple):
@@ -292,6 +303,12 @@ class Workspace(NamedTuple):
     zero_noise: np.ndarray
     no_input: np.ndarray
     plant: tuple
+    xr: np.ndarray
+    ur: np.ndarray
+    psi: np.ndarray
+    psiu: np.ndarray
+    psio: np.ndarray
+    nominal: tuple
 
 
 class Signals(NamedTuple):
@@ -342,15 +359,17 @@ def signals(n: int, m: int, p: int, observers: int) -> Signals:
 
 
 def buffers(n: int, m: int, p: int, h: int, observers: int, ns: int, stages: int,
-            degree: int, plant_scratch: tuple) -> Buffers:
+            degree: int, plant_scratch: tuple, nominal_scratch: tuple) -> Buffers:
     """Every scratch array of a run with ``n`` states, ``m`` inputs, ``p`` outputs, ``h``
     uncertainty channels, ``observers`` observers, an integrated state of size ``ns``, a
-    tableau of ``stages`` rows and dense-output ``degree``. The kernels allocate nothing and
+    tableau of ``stages`` rows and dense-output ``degree`` (``plant_scratch`` the run's
+    plant's, ``nominal_scratch`` that of the observers' nominal plant). The kernels allocate nothing and
     run without numba's reference-counted runtime, whose atomic counts on every array view
     made the loop twice as slow (numba issue #2350)."""
     e = np.empty
     workspace = Workspace(e(n), e(n), e(m), e(m), e(m), e(m), e(p), e(h), e(p), e(p), e(p),
-                          e(n), np.zeros(p), np.zeros(0), plant_scratch)
+                          e(n), np.zeros(p), np.zeros(0), plant_scratch, e(n), e(m), e(n),
+                          e((m, n)), e(n), nominal_scratch)
     return Buffers(workspace, signals(n, m, p, observers), signals(n, m, p, observers),
                    e((stages, ns)), e((max(degree, 1), ns)), e(ns), e(ns), e(ns), e(ns))
 
@@ -371,8 +390,10 @@ def fault_record(faults) -> FaultRecord:
     return FaultRecord(a["kind"], a["actuator"], a["start"], a["end"], a["p1"], a["p2"])
 
 
-def pack_observers(forms, n: int, m: int, p: int) -> ObserverBank:
-    """The observers' :class:`~smofdi.observers.ObserverForm` matrices as one bank."""
+def pack_observers(forms, n: int, m: int, p: int, plant: tuple, C, f0) -> ObserverBank:
+    """The observers' :class:`~smofdi.observers.ObserverForm` matrices as one bank, with the
+    nominal ``plant`` record, the loop's output matrix ``C`` and ``f0 = f(x_op, u_op)`` for
+    the observers that compensate the plant's nonlinearity in the measured states."""
     no = len(forms)
     nz = max([f.nz for f in forms], default=1)
     F = np.zeros((no, nz, nz))
@@ -380,13 +401,22 @@ def pack_observers(forms, n: int, m: int, p: int) -> ObserverBank:
     Ky, Gn = np.zeros((no, nz, p)), np.zeros((no, nz, p))
     Hz, Hy = np.zeros((no, n, nz)), np.zeros((no, n, p))
     Ez, Ey, P2 = np.zeros((no, p, nz)), np.zeros((no, p, p)), np.zeros((no, p, p))
+    Bw, nonlinear = np.zeros((no, nz, n)), np.zeros(no, dtype=np.int64)
+    plant_inputs = np.zeros((no, m))
     for o, f in enumerate(forms):
         k = f.nz
         F[o, :k, :k], Bu[o, :k], Ky[o, :k], Gn[o, :k] = f.F, f.Bu, f.Ky, f.Gn
+        if f.Bw is not None:
+            Bw[o, :k], nonlinear[o] = f.Bw, 1
+            if f.plant_inputs is not None:
+                plant_inputs[o] = np.asarray(f.plant_inputs, bool)
         Hz[o, :, :k], Hy[o], P2[o] = f.Hz, f.Hy, f.P2
         Ez[o, :, :k], Ey[o] = f.C @ f.Hz, np.eye(p) - f.C @ f.Hy
     rho = np.array([f.rho for f in forms], dtype=float)
     sigma = np.array([max(f.sigma, 1e-300) for f in forms], dtype=float)
     return ObserverBank(F, Bu, Ky, Gn, sparse_rows(Hz), sparse_rows(Hy), sparse_rows(Ez),
                         sparse_rows(Ey), P2, rho, sigma,
-                        np.array([f.nz for f in forms], dtype=np.int64))
+                        np.array([f.nz for f in forms], dtype=np.int64), Bw, nonlinear,
+                        plant_inputs,
+                        kernel_array(np.linalg.pinv(np.asarray(C, float))), kernel_array(f0),
+                        plant)

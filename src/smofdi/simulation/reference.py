@@ -31,9 +31,14 @@ def observer_outputs(form: ObserverForm, z, y):
     return xhat, e_y, nu
 
 
-def observer_derivative(form: ObserverForm, z, uc, y):
+def observer_derivative(form: ObserverForm, z, uc, y, psi=None):
+    """``z'``; ``psi`` the plant's nonlinearity in the measured states, for a form with
+    ``Bw``."""
     _, _, nu = observer_outputs(form, z, y)
-    return form.F @ z + form.Bu @ uc + form.Ky @ y + form.Gn @ nu
+    dz = form.F @ z + form.Bu @ uc + form.Ky @ y + form.Gn @ nu
+    if form.Bw is not None:
+        dz = dz + form.Bw @ psi
+    return dz
 
 
 def _midpoint(grid: np.ndarray, t: float) -> float:
@@ -93,6 +98,20 @@ class ReferenceLoop:
             y = y + self.noise[k]
         return u_l, u_abs, y, uc
 
+    def known_rates(self, t: float, form: ObserverForm, y, u_l) -> np.ndarray:
+        """``psi(y, u_l)`` of an observer that takes the plant's known nonlinearity, on the
+        nominal plant (:mod:`smofdi.observers.form`)."""
+        loop, f = self.packed.loop, self.runner.dynamics
+        x_m = loop.x_op + np.linalg.pinv(loop.C) @ y
+        at_m = f(t, x_m, loop.u_op)
+        psi = at_m - f(t, loop.x_op, loop.u_op)
+        through = form.plant_inputs if form.plant_inputs is not None else ()
+        for i in np.flatnonzero(through):
+            u = loop.u_op.copy()
+            u[i] += u_l[i]
+            psi = psi + f(t, x_m, u) - at_m
+        return psi
+
     def rhs(self, t: float, s: np.ndarray, tm: float) -> np.ndarray:
         pk, act = self.packed, self.packed.actuators
         unc = self.scenario.uncertainty
@@ -104,7 +123,8 @@ class ReferenceLoop:
             parts.append(np.clip((uc - a) / act.time_constant, -act.rate, act.rate))
         offset = pk.n + self.n_act
         for form in pk.forms:
-            parts.append(observer_derivative(form, s[offset:offset + form.nz], u_l, y))
+            psi = self.known_rates(t, form, y, u_l) if form.Bw is not None else None
+            parts.append(observer_derivative(form, s[offset:offset + form.nz], u_l, y, psi))
             offset += form.nz
         return np.concatenate(parts)
 
