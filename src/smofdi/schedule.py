@@ -571,9 +571,9 @@ def schedule_scheme(loop: ScheduledLoop, *, sensors=None, multiple_faults: bool 
     (:func:`smofdi.processes.fork_map`): a vertex's LMI syntheses spend their time in cvxpy's
     Python compilation and a trim in scipy's, which threads would not overlap; on 2 cores
     the ten vertices and 63 trims of the ``trajectory`` campaign take 0.8 s against 1.3 s in
-    turn. Its observers are linear at each vertex: the compensation of the plant's
-    nonlinearity in the measured states (``known_nonlinearity``) is taken about one trim
-    point, which a schedule moves."""
+    turn. Its observers are linear at each vertex: the plant's known nonlinearity
+    (``known_nonlinearity``, :mod:`smofdi.observers.form`) is taken about one trim point,
+    which a schedule moves."""
     if options.pop("known_nonlinearity", None):
         raise ValueError("a scheduled flight computer's observers are linear at each vertex: "
                          "known_nonlinearity needs a single design point (leave out "

@@ -329,10 +329,10 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
 #: evaluation windows, if longer): a stuck surface's step grows over a few tenths of a
 #: second as the loop answers it, a model error over seconds
 SECOND_JUMP = 3.0
-#: a first fault has cleared where a healthy surface explains its observer's
-#: reconstruction this many times better than the fault's own estimate does
-CLEARED = 3.0
 SECOND_LAG = 0.5
+#: a first fault has cleared where a healthy surface explains its reconstruction (by the
+#: isolating pair) this many times better than the fault's own estimate does
+CLEARED = 3.0
 
 
 def fault_window_end(t, residual, threshold, start: float, clear_time: float) -> float:
@@ -696,8 +696,9 @@ class FDIScheme(_Thresholded):
         first surface, so the model error no longer moves), the level may stay high: there a
         second alarm needs only the *change* of the unmatched injection, the vector less its
         mean over ``lag`` to ``2 lag`` before, evaluated the same way, above the threshold.
-        (Without reconfiguration that test finds a second fault in 29 % of single stuck-flap
-        and stuck-rudder runs, from the loop's continuing reaction.)
+        (Without reconfiguration that test finds the loop's continuing reaction: on the
+        ``two-faults`` faults one at a time it reported a second fault in 29 of 200 runs, the
+        step test in none.)
 
         The pair observer ``{first, j}`` whose injection has changed least outside its
         unknown inputs since before the alarm (each pair's injection less its mean over
@@ -706,9 +707,9 @@ class FDIScheme(_Thresholded):
         isolation window isolates ``j`` (as :func:`smofdi.detection.isolation.isolate` does
         for the single bank), and its column ``j`` of ``g_hat`` gives the estimate (of the
         injection itself without ``steady_after``). Comparing the pairs' whole injections
-        instead chose the pair with the other flap after a stuck flap in 17 of 200
-        ``two-faults`` runs. An alarm at which the first fault has cleared
-        (:meth:`first_cleared`) is none."""
+        instead let each pair's share of the model error the first fault had left decide
+        (after a stuck flap, mostly for the other flap). An alarm at which the first fault
+        has cleared (:meth:`first_cleared`) is none."""
         s = self.settings
         t = result.t
         design = self.bank[first]
@@ -881,10 +882,13 @@ def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = No
     fault on another actuator after the first (:meth:`FDIScheme.second_fault`).
 
     With ``known_nonlinearity`` (default: with ``multiple_faults``) every SMO also takes the
-    plant's nonlinearity in its measured states (:mod:`smofdi.observers.form`): without it a
-    first stuck flap lets the loop carry alpha 0.02 rad from trim within 2 s, where the
-    pitching moment's curvature alone leaves the first observer an unmatched injection
-    above the threshold, and a second fault is no longer seen as a step.
+    plant's nonlinearity in its measured states and in the commands of the surfaces outside
+    its unknown input (:mod:`smofdi.observers.form`): without it a first stuck flap lets the
+    loop carry alpha 0.02 rad from trim within 2 s and deflect the other surfaces, where the
+    pitching moment's curvature leaves the first observer an unmatched injection above the
+    threshold, and a second fault is no longer seen as a step (``two-faults``: both
+    isolated in 84.5 % of the runs with linear observers, 96.5 % with the known
+    nonlinearity).
     """
     A, B, C, D = linear.A, linear.B, linear.C, linear.D
     if known_nonlinearity is None:

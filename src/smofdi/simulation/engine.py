@@ -180,8 +180,8 @@ def pack_loop(plant: tuple, *, x_op, u_op, K, C, D, bound, actuators: ActuatorRe
     p = C.shape[0]
     bound = kernel_array(np.broadcast_to(np.asarray(bound, float), (n,)))
     forms = observer_forms(observers, n, m, p)
-    # the observers that compensate the plant's nonlinearity in the measured states take
-    # it about the trim point: f0 = f(x_op, u_op) of the nominal plant
+    # the observers that take the plant's known nonlinearity take it about the trim point:
+    # f0 = f(x_op, u_op) of the nominal plant
     f0 = plant_rates(plant, plant_scratch(plant), x_op, u_op) \
         if any(f.Bw is not None for f in forms) else np.zeros(n)
     bank = pack_observers(forms, n, m, p, plant, C, f0) if forms else None

@@ -363,9 +363,9 @@ def buffers(n: int, m: int, p: int, h: int, observers: int, ns: int, stages: int
     """Every scratch array of a run with ``n`` states, ``m`` inputs, ``p`` outputs, ``h``
     uncertainty channels, ``observers`` observers, an integrated state of size ``ns``, a
     tableau of ``stages`` rows and dense-output ``degree`` (``plant_scratch`` the run's
-    plant's, ``nominal_scratch`` that of the observers' nominal plant). The kernels allocate nothing and
-    run without numba's reference-counted runtime, whose atomic counts on every array view
-    made the loop twice as slow (numba issue #2350)."""
+    plant's, ``nominal_scratch`` that of the observers' nominal plant). The kernels
+    allocate nothing and run without numba's reference-counted runtime, whose atomic counts
+    on every array view made the loop twice as slow (numba issue #2350)."""
     e = np.empty
     workspace = Workspace(e(n), e(n), e(m), e(m), e(m), e(m), e(p), e(h), e(p), e(p), e(p),
                           e(n), np.zeros(p), np.zeros(0), plant_scratch, e(n), e(m), e(n),
