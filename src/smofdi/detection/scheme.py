@@ -772,9 +772,10 @@ class FDIScheme(_Thresholded):
         first fault's estimate over its first look predicts, ``(lambda - 1) u_l + offset +
         rate (t - start)``. A stuck surface that is released moves to the command the loop
         had wound up, and the plant's response to that deflection leaves the first's
-        observer an unmatched injection (a step, as a second fault's): in 44 of 163 single
-        stuck faults with the pair bank, all at the fault's end. (The first's own observer
-        cannot tell: a second fault outside its unknown input corrupts its reconstruction.)"""
+        observer an unmatched injection (a step, as a second fault's): 64 of 163 single
+        faults that end after 5 s got a second fault with the pair bank, 9 with this test.
+        (The first's own observer cannot tell: a second fault outside its unknown input
+        corrupts its reconstruction.)"""
         s = self.settings
         t = result.t
         rows = np.flatnonzero((t >= onset) & (t < onset + s.isolation_window))
