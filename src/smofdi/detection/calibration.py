@@ -86,8 +86,8 @@ def calibrated_scheme(loop, *, runs: int, rng: np.random.Generator, maneuver="no
     observers by frames the scheme is designed for that frame rate; with
     ``multiple_faults`` the bank has pair observers (a second fault on another actuator,
     :meth:`FDIScheme.second_fault`) and, unless ``known_nonlinearity`` says otherwise, its
-    observers take the plant's known nonlinearity. The threshold is adaptive with the plant's reference
-    (:func:`threshold_reference`). A :class:`smofdi.schedule.ScheduledScheme` given as
+    observers take the plant's known nonlinearity. The threshold is adaptive with the
+    plant's reference (:func:`threshold_reference`). A :class:`smofdi.schedule.ScheduledScheme` given as
     ``scheme`` flies with its own scheduled simulator (``loop`` may then be ``None``)."""
     scheme = scheme or build_scheme(loop.linear, sensors=sensors,
                                     position_limit=loop.position_limit,

@@ -9,14 +9,15 @@ when ``y_{j+1}`` arrives). Integrating exactly:
 
 .. math::
     z_{j+1} = \\Phi z_j + G_u u_j + G_{y0} y_j + G_{y1} y_{j+1} + G_n \\nu_j
-        \\; (+ G_w \\psi(y_j)),
+        \\; (+ G_w \\psi(y_j, u_j)),
     \\qquad \\Phi = e^{F T}
 
 with the ``G`` from one block exponential (Van Loan): for ``w`` linear over the frame,
 ``exp([[F, B, 0], [0, 0, I/T], [0, 0, 0]] T) = [[Phi, Gamma0, Gamma1], ...]`` gives
 ``z(T) = Phi z + (Gamma0 - Gamma1) w_j + Gamma1 w_{j+1}``. As ``T -> 0`` the update is the
-continuous observer's (tested). A form that compensates the plant's nonlinearity in its
-measured states (``Bw``) holds ``psi(y_j)`` over the frame as it holds the command.
+continuous observer's (tested). A form that takes the plant's known nonlinearity (``Bw``,
+:mod:`smofdi.observers.form`) holds ``psi(y_j, u_j)`` over the frame as it holds the
+command.
 
 **Boundary layer at a frame rate.** In the SMO's canonical coordinates the output error
 obeys ``e2' = l_v e2 + E2 g - nu`` (proof of Theorem 1), and inside the boundary layer

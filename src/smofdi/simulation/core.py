@@ -236,11 +236,7 @@ def measured_nonlinearity(bank, t, x_op, u_op, y, u, ws):  # pragma: no cover
         ur[i] = u_op[i]
     for k in range(-1, m):  # k = -1: at u_op; then each surface taken through the plant
         if k >= 0:
-            taken = False
-            for o in range(bank.nonlinear.shape[0]):
-                if bank.nonlinear[o] and bank.plant_inputs[o, k] > 0.0:
-                    taken = True
-            if not taken:
+            if not bank.surfaces[k]:
                 continue
             ur[k] = u_op[k] + u[k]
         row = psi if k < 0 else ws.psiu[k]

@@ -262,8 +262,9 @@ class ObserverBank(NamedTuple):
 
     The nominal plant's rates ``psi(y, u)`` (:mod:`smofdi.observers.form`) enter the
     observers that ``nonlinear`` marks through ``Bw (observers, nz, n)``, with the surfaces
-    each takes through the plant marked in ``plant_inputs (observers, m)``; ``plant`` is the
-    nominal plant record they are evaluated on, ``Cp = C^+``, ``f0 = f(x_op, u_op)``."""
+    each takes through the plant marked in ``plant_inputs (observers, m)`` and ``surfaces
+    (m,)`` the surfaces any of them takes; ``plant`` is the nominal plant record they are
+    evaluated on, ``Cp = C^+``, ``f0 = f(x_op, u_op)``."""
 
     F: np.ndarray
     Bu: np.ndarray
@@ -280,6 +281,7 @@ class ObserverBank(NamedTuple):
     Bw: np.ndarray
     nonlinear: np.ndarray
     plant_inputs: np.ndarray
+    surfaces: np.ndarray
     Cp: np.ndarray
     f0: np.ndarray
     plant: tuple
@@ -393,7 +395,7 @@ def fault_record(faults) -> FaultRecord:
 def pack_observers(forms, n: int, m: int, p: int, plant: tuple, C, f0) -> ObserverBank:
     """The observers' :class:`~smofdi.observers.ObserverForm` matrices as one bank, with the
     nominal ``plant`` record, the loop's output matrix ``C`` and ``f0 = f(x_op, u_op)`` for
-    the observers that compensate the plant's nonlinearity in the measured states."""
+    the observers that take the plant's known nonlinearity."""
     no = len(forms)
     nz = max([f.nz for f in forms], default=1)
     F = np.zeros((no, nz, nz))
@@ -417,6 +419,6 @@ def pack_observers(forms, n: int, m: int, p: int, plant: tuple, C, f0) -> Observ
     return ObserverBank(F, Bu, Ky, Gn, sparse_rows(Hz), sparse_rows(Hy), sparse_rows(Ez),
                         sparse_rows(Ey), P2, rho, sigma,
                         np.array([f.nz for f in forms], dtype=np.int64), Bw, nonlinear,
-                        plant_inputs,
+                        plant_inputs, np.any(plant_inputs[nonlinear > 0] > 0, axis=0),
                         kernel_array(np.linalg.pinv(np.asarray(C, float))), kernel_array(f0),
                         plant)

@@ -32,8 +32,8 @@ def observer_outputs(form: ObserverForm, z, y):
 
 
 def observer_derivative(form: ObserverForm, z, uc, y, psi=None):
-    """``z'``; ``psi`` the plant's nonlinearity in the measured states, for a form with
-    ``Bw``."""
+    """``z'``; ``psi`` the plant's known rates ``psi(y, u_c)``, for a form with ``Bw``
+    (:mod:`smofdi.observers.form`)."""
     _, _, nu = observer_outputs(form, z, y)
     dz = form.F @ z + form.Bu @ uc + form.Ky @ y + form.Gn @ nu
     if form.Bw is not None:
@@ -98,19 +98,20 @@ class ReferenceLoop:
             y = y + self.noise[k]
         return u_l, u_abs, y, uc
 
-    def known_rates(self, t: float, form: ObserverForm, y, u_l) -> np.ndarray:
-        """``psi(y, u_l)`` of an observer that takes the plant's known nonlinearity, on the
-        nominal plant (:mod:`smofdi.observers.form`)."""
+    def known_rates(self, t: float, y, u_l) -> tuple[np.ndarray, np.ndarray]:
+        """The nominal plant's rates of :mod:`smofdi.observers.form` at ``x_m = x_op + C^+
+        y``: ``f(x_m, u_op) - f(x_op, u_op)`` and, for each surface ``i``, ``f(x_m, u_op +
+        u_l,i e_i) - f(x_m, u_op)`` (rows), from which each observer's ``psi`` adds its
+        own."""
         loop, f = self.packed.loop, self.runner.dynamics
         x_m = loop.x_op + np.linalg.pinv(loop.C) @ y
         at_m = f(t, x_m, loop.u_op)
-        psi = at_m - f(t, loop.x_op, loop.u_op)
-        through = form.plant_inputs if form.plant_inputs is not None else ()
-        for i in np.flatnonzero(through):
+        surfaces = np.empty((loop.u_op.size, at_m.size))
+        for i in range(loop.u_op.size):
             u = loop.u_op.copy()
             u[i] += u_l[i]
-            psi = psi + f(t, x_m, u) - at_m
-        return psi
+            surfaces[i] = f(t, x_m, u) - at_m
+        return at_m - f(t, loop.x_op, loop.u_op), surfaces
 
     def rhs(self, t: float, s: np.ndarray, tm: float) -> np.ndarray:
         pk, act = self.packed, self.packed.actuators
@@ -122,8 +123,14 @@ class ReferenceLoop:
             a = s[pk.n:pk.n + self.n_act]
             parts.append(np.clip((uc - a) / act.time_constant, -act.rate, act.rate))
         offset = pk.n + self.n_act
+        known = self.known_rates(t, y, u_l) \
+            if any(form.Bw is not None for form in pk.forms) else None
         for form in pk.forms:
-            psi = self.known_rates(t, form, y, u_l) if form.Bw is not None else None
+            psi = None
+            if form.Bw is not None:
+                through = np.zeros(pk.m, bool) if form.plant_inputs is None \
+                    else np.asarray(form.plant_inputs, bool)
+                psi = known[0] + known[1][through].sum(axis=0)
             parts.append(observer_derivative(form, s[offset:offset + form.nz], u_l, y, psi))
             offset += form.nz
         return np.concatenate(parts)
