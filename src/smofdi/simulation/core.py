@@ -149,7 +149,7 @@ def observers_rhs(s, offset, uc, y, bank, ws, ds, signals, derivative, record
     ``s[offset:]``, given the command ``uc`` and measurement ``y``; writes nu, e_y and, with
     ``record``, xhat into ``signals``. With ``derivative`` false only the signals."""
     ey, w, nu = ws.ey, ws.w, ws.nu
-    F, Bu, Ky, Gn, Hz, Hy = bank.F, bank.Bu, bank.Ky, bank.Gn, bank.Hz, bank.Hy
+    F, Hz, Hy = bank.F, bank.Hz, bank.Hy
     Ez, Ey, P2, orho, osigma, onz = bank.Ez, bank.Ey, bank.P2, bank.rho, bank.sigma, bank.nz
     rec_ey, rec_xhat, rec_nu = signals.ey, signals.xhat, signals.nu
     n = rec_xhat.shape[1]
@@ -190,22 +190,86 @@ def observers_rhs(s, offset, uc, y, bank, ws, ds, signals, derivative, record
             continue
         if bank.nonlinear[o]:
             _observer_nonlinearity(bank, o, ws)
-        for q in range(nz):  # eq. (10) in observer form
-            acc = 0.0
-            for qq in range(nz):
-                acc += F[o, q, qq] * z[qq]
-            for i in range(m):
-                acc += Bu[o, q, i] * uc[i]
-            for r in range(p):
-                acc += Ky[o, q, r] * y[r]
-            if orho[o] > 0.0:
-                for r in range(p):
-                    acc += Gn[o, q, r] * nu[r]
-            if bank.nonlinear[o]:  # the plant's known nonlinearity
+        v = ws.v  # [z; u_c; y; nu], the columns of bank.rates
+        width = F.shape[2]
+        for qq in range(nz):
+            v[qq] = z[qq]
+        for qq in range(nz, width):  # an observer smaller than the bank's largest
+            v[qq] = 0.0
+        for i in range(m):
+            v[width + i] = uc[i]
+        for r in range(p):
+            v[width + m + r] = y[r]
+            v[width + m + p + r] = nu[r]
+        _row_products(bank.rates[o], v, width + m + 2 * p, nz, ds, offset)  # eq. (10)
+        if bank.nonlinear[o]:  # the plant's known nonlinearity
+            for q in range(nz):
+                acc = ds[offset + q]
                 for i in range(bank.Bw.shape[2]):
                     acc += bank.Bw[o, q, i] * ws.psio[i]
-            ds[offset + q] = acc
+                ds[offset + q] = acc
         offset += nz
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _row_products(M, v, cols, rows, out, offset):  # pragma: no cover
+    """``out[offset + q] = sum_i M[q, i] v[i]`` for ``q < rows``, ``i < cols``, each sum in
+    column order, three rows at a time: three independent chains of additions in flight
+    instead of one (a row's own sum is a chain of dependent additions that the processor
+    cannot overlap with itself)."""
+    q = 0
+    while q + 3 <= rows:
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for i in range(cols):
+            vi = v[i]
+            a0 += M[q, i] * vi
+            a1 += M[q + 1, i] * vi
+            a2 += M[q + 2, i] * vi
+        out[offset + q] = a0
+        out[offset + q + 1] = a1
+        out[offset + q + 2] = a2
+        q += 3
+    while q < rows:
+        a0 = 0.0
+        for i in range(cols):
+            a0 += M[q, i] * v[i]
+        out[offset + q] = a0
+        q += 1
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _frame_rows(bank, frames, o, q, rows, z, offset, y, znew):  # pragma: no cover
+    """Rows ``q`` to ``q + rows - 1`` (``rows <= 3``) of observer ``o``'s frame update
+    ``Phi z + Gu u_{j-1} + Gy0 y_{j-1} + Gy1 y_j + Gn nu_{j-1}`` into ``znew``, each row's
+    terms in that order, the rows' chains of additions side by side."""
+    F, Bu, Ky, Ky1, Gn = bank.F, bank.Bu, bank.Ky, frames.Ky1, bank.Gn
+    u_prev, y_prev, nu = frames.u_prev, frames.y_prev, frames.nu
+    q1 = q + 1 if rows > 1 else q
+    q2 = q + 2 if rows > 2 else q
+    a0 = 0.0
+    a1 = 0.0
+    a2 = 0.0
+    for qq in range(bank.nz[o]):
+        zq = z[offset + qq]
+        a0 += F[o, q, qq] * zq
+        a1 += F[o, q1, qq] * zq
+        a2 += F[o, q2, qq] * zq
+    for i in range(u_prev.shape[0]):
+        ui = u_prev[i]
+        a0 += Bu[o, q, i] * ui
+        a1 += Bu[o, q1, i] * ui
+        a2 += Bu[o, q2, i] * ui
+    for r in range(y.shape[0]):
+        a0 += Ky[o, q, r] * y_prev[r] + Ky1[o, q, r] * y[r] + Gn[o, q, r] * nu[o, r]
+        a1 += Ky[o, q1, r] * y_prev[r] + Ky1[o, q1, r] * y[r] + Gn[o, q1, r] * nu[o, r]
+        a2 += Ky[o, q2, r] * y_prev[r] + Ky1[o, q2, r] * y[r] + Gn[o, q2, r] * nu[o, r]
+    znew[offset + q] = a0
+    if rows > 1:
+        znew[offset + q1] = a1
+    if rows > 2:
+        znew[offset + q2] = a2
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -572,19 +636,17 @@ def frame_update(j, t, s, exo, loop, scenario, actuators, frames, ws, signals): 
             nz = bank.nz[o]
             if bank.nonlinear[o]:
                 _observer_nonlinearity(bank, o, ws)
-            for q in range(nz):
-                acc = 0.0
-                for qq in range(nz):
-                    acc += bank.F[o, q, qq] * z[offset + qq]
-                for i in range(m):
-                    acc += bank.Bu[o, q, i] * frames.u_prev[i]
-                for r in range(p):
-                    acc += (bank.Ky[o, q, r] * frames.y_prev[r] + frames.Ky1[o, q, r] * y[r]
-                            + bank.Gn[o, q, r] * frames.nu[o, r])
-                if bank.nonlinear[o]:
+            q = 0
+            while q < nz:  # three rows at a time (see _row_products), the last one or two
+                rows = min(3, nz - q)
+                _frame_rows(bank, frames, o, q, rows, z, offset, y, znew)
+                q += rows
+            if bank.nonlinear[o]:
+                for q in range(nz):
+                    acc = znew[offset + q]
                     for i in range(bank.Bw.shape[2]):
                         acc += bank.Bw[o, q, i] * ws.psio[i]
-                znew[offset + q] = acc
+                    znew[offset + q] = acc
             offset += nz
         for i in range(offset):
             z[i] = znew[i]

@@ -264,7 +264,12 @@ class ObserverBank(NamedTuple):
     observers that ``nonlinear`` marks through ``Bw (observers, nz, n)``, with the surfaces
     each takes through the plant marked in ``plant_inputs (observers, m)`` and ``surfaces
     (m,)`` the surfaces any of them takes; ``plant`` is the nominal plant record they are
-    evaluated on, ``Cp = C^+``, ``f0 = f(x_op, u_op)``."""
+    evaluated on, ``Cp = C^+``, ``f0 = f(x_op, u_op)``.
+
+    ``rates (observers, nz, nz + m + 2 p)`` is ``[F Bu Ky Gn]``: the right-hand side of
+    eq. (10) as one contiguous row product with ``[z; u_c; y; nu]``. A scheduled flight
+    computer blends ``F, Bu, Ky, Gn``, which the frames' update uses; ``rates`` serves the
+    continuous-time observers only."""
 
     F: np.ndarray
     Bu: np.ndarray
@@ -285,6 +290,7 @@ class ObserverBank(NamedTuple):
     Cp: np.ndarray
     f0: np.ndarray
     plant: tuple
+    rates: np.ndarray
 
 
 class Workspace(NamedTuple):
@@ -311,6 +317,7 @@ class Workspace(NamedTuple):
     psiu: np.ndarray
     psio: np.ndarray
     nominal: tuple
+    v: np.ndarray
 
 
 class Signals(NamedTuple):
@@ -371,7 +378,7 @@ def buffers(n: int, m: int, p: int, h: int, observers: int, ns: int, stages: int
     e = np.empty
     workspace = Workspace(e(n), e(n), e(m), e(m), e(m), e(m), e(p), e(h), e(p), e(p), e(p),
                           e(n), np.zeros(p), np.zeros(0), plant_scratch, e(n), e(m), e(n),
-                          e((m, n)), e(n), nominal_scratch)
+                          e((m, n)), e(n), nominal_scratch, e(ns + m + 2 * p))
     return Buffers(workspace, signals(n, m, p, observers), signals(n, m, p, observers),
                    e((stages, ns)), e((max(degree, 1), ns)), e(ns), e(ns), e(ns), e(ns))
 
@@ -421,4 +428,4 @@ def pack_observers(forms, n: int, m: int, p: int, plant: tuple, C, f0) -> Observ
                         np.array([f.nz for f in forms], dtype=np.int64), Bw, nonlinear,
                         plant_inputs, np.any(plant_inputs[nonlinear > 0] > 0, axis=0),
                         kernel_array(np.linalg.pinv(np.asarray(C, float))), kernel_array(f0),
-                        plant)
+                        plant, np.ascontiguousarray(np.concatenate([F, Bu, Ky, Gn], axis=2)))
