@@ -17,6 +17,7 @@ On the sliding surface the equivalent output injection reconstructs the unknown 
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass, field
 
@@ -101,6 +102,22 @@ def parse_unknown_input(spec, m: int) -> UnknownInput:
             raise DesignError(f"unknown-input spec {spec!r} not understood; use 'actuators', "
                               f"'actuators:1,2', 'uncertainty' or a '+' combination")
     return UnknownInput(actuators, uncertainty)
+
+
+@functools.lru_cache(maxsize=64)
+def _interval_relation(lv_bytes: bytes, size: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(Phi, Gamma)`` of the boundary layer's relation over an interval ``dt``:
+    ``Phi = e^{l_v dt}``, ``Gamma = l_v^-1 (Phi - I)`` (see
+    :meth:`SMODesign.equivalent_input`); ``l_v`` given by its bytes (a design's records
+    share a few spacings, so each pair is computed once)."""
+    import scipy.linalg
+
+    lv = np.frombuffer(lv_bytes).reshape(size, size)
+    Phi = scipy.linalg.expm(lv * dt)
+    Gamma = np.linalg.solve(lv, Phi - np.eye(size))
+    Phi.setflags(write=False)
+    Gamma.setflags(write=False)
+    return Phi, Gamma
 
 
 @dataclass(frozen=True)
@@ -208,17 +225,18 @@ class SMODesign:
         lv = self.lmi.lv
         if t is None:
             return (nu - e_y @ lv.T) @ self.W.T
-        import scipy.linalg
-
         t = np.asarray(t, float)
         held = nu[:-1] if self.frame_rate is not None else 0.5 * (nu[:-1] + nu[1:])
         out = np.empty((max(t.size - 1, 0), self.W.shape[0]))
         steps = np.round(np.diff(t), 12)
-        for dt in np.unique(steps):
-            rows = np.flatnonzero(steps == dt)
-            Phi = scipy.linalg.expm(lv * dt)
-            Gamma = np.linalg.solve(lv, Phi - np.eye(lv.shape[0]))
-            jump = e_y[rows + 1] - e_y[rows] @ Phi.T
+        spacings = np.unique(steps)
+        for dt in spacings:
+            # one spacing (a uniform record): every row, without gathering them
+            rows = slice(None) if spacings.size == 1 else np.flatnonzero(steps == dt)
+            Phi, Gamma = _interval_relation(np.ascontiguousarray(lv, float).tobytes(),
+                                             lv.shape[0], float(dt))
+            after = e_y[1:] if spacings.size == 1 else e_y[rows + 1]
+            jump = after - e_y[:-1][rows] @ Phi.T
             out[rows] = (np.linalg.solve(Gamma, jump.T).T + held[rows]) @ self.W.T
         return out
 

@@ -122,20 +122,22 @@ def _fit(X: np.ndarray, y: np.ndarray, w: np.ndarray):
     deviations): ``(theta, standard errors, RMS weighted residual)``, the errors from the
     AR(1) effective sample size of the residuals."""
     n, k = X.shape
-    X, y = X * w[:, None], y * w
+    y = y * w
     if k == 1:  # one regressor (every kind but drift and the free fit): in closed form
-        x = X[:, 0]
+        x = X[:, 0] * w
         xx = float(x @ x)
         theta = np.array([float(x @ y) / xx if xx > 0 else 0.0])
         gram_inverse = np.array([1.0 / xx if xx > 0 else np.inf])
+        residual = y - x * theta[0]
     else:
+        X = X * w[:, None]
         theta, *_ = np.linalg.lstsq(X, y, rcond=None)
         gram_inverse = None
-    residual = y - X @ theta
+        residual = y - X @ theta
     rss = float(residual @ residual)
     r1 = 0.0
     if n > 3 and rss > 0:
-        r1 = float(np.clip(residual[1:] @ residual[:-1] / rss, 0.0, 0.999))
+        r1 = min(max(float(residual[1:] @ residual[:-1]) / rss, 0.0), 0.999)
     effective = max(n * (1.0 - r1) / (1.0 + r1), k + 1.0)
     s2 = rss / max(effective - k, 1.0)
     try:
