@@ -159,11 +159,14 @@ def observers_rhs(s, offset, uc, y, bank, ws, ds, signals, derivative, record
         nz = onz[o]
         z = s[offset:offset + nz]
         for r in range(p):  # e_y = y - C xhat = (I - C Hy) y - C Hz z, by non-zero entries
-            acc = 0.0
-            for i in range(Ey.nnz[o, r]):
-                acc += Ey.vals[o, r, i] * y[Ey.cols[o, r, i]]
-            for i in range(Ez.nnz[o, r]):
-                acc -= Ez.vals[o, r, i] * z[Ez.cols[o, r, i]]
+            if bank.direct[o]:  # Ey = I, Ez a selection of z: e_y = y - z[selected]
+                acc = y[r] - z[bank.selected[o, r]]
+            else:
+                acc = 0.0
+                for i in range(Ey.nnz[o, r]):
+                    acc += Ey.vals[o, r, i] * y[Ey.cols[o, r, i]]
+                for i in range(Ez.nnz[o, r]):
+                    acc -= Ez.vals[o, r, i] * z[Ez.cols[o, r, i]]
             ey[r] = acc
             rec_ey[o, r] = acc
         if record:

@@ -266,6 +266,11 @@ class ObserverBank(NamedTuple):
     (m,)`` the surfaces any of them takes; ``plant`` is the nominal plant record they are
     evaluated on, ``Cp = C^+``, ``f0 = f(x_op, u_op)``.
 
+    ``direct (observers,)`` marks the observers whose ``Ey`` is the identity and ``Ez`` a
+    selection of ``z`` (one entry 1 per row, in column ``selected (observers, p)``), the
+    sliding mode observer's case: ``e_y = y - z[selected]``, the same numbers as the
+    non-zero entries give, without walking them.
+
     ``rates (observers, nz, nz + m + 2 p)`` is ``[F Bu Ky Gn]``: the right-hand side of
     eq. (10) as one contiguous row product with ``[z; u_c; y; nu]``. A scheduled flight
     computer blends ``F, Bu, Ky, Gn``, which the frames' update uses; ``rates`` serves the
@@ -291,6 +296,8 @@ class ObserverBank(NamedTuple):
     f0: np.ndarray
     plant: tuple
     rates: np.ndarray
+    direct: np.ndarray
+    selected: np.ndarray
 
 
 class Workspace(NamedTuple):
@@ -421,6 +428,13 @@ def pack_observers(forms, n: int, m: int, p: int, plant: tuple, C, f0) -> Observ
                 plant_inputs[o] = np.asarray(f.plant_inputs, bool)
         Hz[o, :, :k], Hy[o], P2[o] = f.Hz, f.Hy, f.P2
         Ez[o, :, :k], Ey[o] = f.C @ f.Hz, np.eye(p) - f.C @ f.Hy
+    direct = np.zeros(no, dtype=np.int64)
+    selected = np.zeros((no, p), dtype=np.int64)
+    for o in range(no):
+        rows = Ez[o]
+        if (np.array_equal(Ey[o], np.eye(p)) and np.all(np.count_nonzero(rows, axis=1) == 1)
+                and np.all(rows[rows != 0] == 1.0)):
+            direct[o], selected[o] = 1, np.argmax(rows != 0, axis=1)
     rho = np.array([f.rho for f in forms], dtype=float)
     sigma = np.array([max(f.sigma, 1e-300) for f in forms], dtype=float)
     return ObserverBank(F, Bu, Ky, Gn, sparse_rows(Hz), sparse_rows(Hy), sparse_rows(Ez),
@@ -428,4 +442,5 @@ def pack_observers(forms, n: int, m: int, p: int, plant: tuple, C, f0) -> Observ
                         np.array([f.nz for f in forms], dtype=np.int64), Bw, nonlinear,
                         plant_inputs, np.any(plant_inputs[nonlinear > 0] > 0, axis=0),
                         kernel_array(np.linalg.pinv(np.asarray(C, float))), kernel_array(f0),
-                        plant, np.ascontiguousarray(np.concatenate([F, Bu, Ky, Gn], axis=2)))
+                        plant, np.ascontiguousarray(np.concatenate([F, Bu, Ky, Gn], axis=2)),
+                        direct, selected)
