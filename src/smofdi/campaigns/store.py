@@ -24,6 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 import pyarrow as pa
+import pyarrow.dataset as ds
 import pyarrow.parquet as pq
 
 from ..detection.decision import Threshold
@@ -292,7 +293,13 @@ class CampaignStore:
             files = [self.path(k) for k, _ in chunks]
         if not files:
             return pd.DataFrame()
-        frame = pd.concat([pd.read_parquet(f) for f in files], ignore_index=True)
+        # one pyarrow dataset over the files (read on threads) and one conversion: a
+        # pandas frame per chunk cost 0.25 s per 1,000 runs. The chunks share schema();
+        # the conversion takes its pandas metadata, not a chunk's identity.
+        table = ds.dataset([str(f) for f in files], format="parquet").to_table()
+        metadata = {key: value for key, value in (pq.read_schema(files[0]).metadata or {}).items()
+                    if key != IDENTITY_KEY}
+        frame = table.replace_schema_metadata(metadata).to_pandas()
         frame = frame.sort_values("run").reset_index(drop=True)
         if chunks is not None:
             expected = [r for _, runs in chunks for r in runs]
