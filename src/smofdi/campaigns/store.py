@@ -295,9 +295,9 @@ class CampaignStore:
             return pd.DataFrame()
         # one pyarrow dataset over the files (read on threads) and one conversion: a
         # pandas frame per chunk cost 0.25 s per 1,000 runs. The chunks share schema();
-        # the conversion takes its pandas metadata, not a chunk's identity.
+        # the conversion takes its pandas metadata, not the first chunk's identity.
         table = ds.dataset([str(f) for f in files], format="parquet").to_table()
-        metadata = {key: value for key, value in (pq.read_schema(files[0]).metadata or {}).items()
+        metadata = {key: value for key, value in (table.schema.metadata or {}).items()
                     if key != IDENTITY_KEY}
         frame = table.replace_schema_metadata(metadata).to_pandas()
         frame = frame.sort_values("run").reset_index(drop=True)
