@@ -336,6 +336,46 @@ def test_report_re_flies_its_runs_from_the_store_and_compares_two_campaigns(refe
     assert "b − a" in both and "0 points" in both  # the same runs: no difference
 
 
+
+def test_report_runs_drawn_on_forked_processes_are_those_drawn_in_turn(tmp_path, reference,
+                                                                      monkeypatch):
+    """The report's re-flown runs are flown and drawn on forked processes of their own
+    while the campaign is summarised (never in this process), and give the same figures,
+    byte for byte, and captions as when drawn here in turn."""
+    from smofdi import processes
+    from smofdi.campaigns import report
+
+    path, frame = reference
+    config = load_campaign(path)
+    threshold = report.report_threshold(expected_folder(path), config)
+    assert threshold is not None
+    pid, log = os.getpid(), tmp_path / "pids"
+    original = report._flown
+
+    def logged(*args):
+        with open(log, "a") as handle:
+            handle.write(f"{os.getpid()}\n")
+        return original(*args)
+
+    monkeypatch.setattr(report, "_flown", logged)
+    with report.drilled_down(frame, config, threshold) as flown:
+        forked = flown()
+    where = set(map(int, log.read_text().split()))
+    picked = report._pick(frame)  # each on a child of its own
+    assert len(forked) == len(picked) >= 1
+    assert (pid not in where and len(where) == len(picked)) if processes.can_fork() \
+        else where == {pid}
+    monkeypatch.setattr(processes, "can_fork", lambda: False)
+    with report.drilled_down(frame, config, threshold) as flown:
+        in_turn = flown()
+    assert pid in set(map(int, log.read_text().split()))
+    assert [name for name, _, _ in forked] == [name for name, _, _ in in_turn]
+    assert [png for _, png, _ in forked] == [png for _, png, _ in in_turn]
+    assert [caption for _, _, caption in forked] == [c for _, _, c in in_turn]
+    assert all("with the same alarm as stored" in caption for _, _, caption in forked)
+    with report.drilled_down(frame, config, None) as flown:  # no threshold: no runs
+        assert flown() == []
+
 def _resumed(tmp_path, reference, damage, runs=None):
     """The reference campaign's folder, damaged, then resumed."""
     path, _ = reference

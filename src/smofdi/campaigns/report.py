@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import html
 import math
+from concurrent.futures import BrokenExecutor
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +23,8 @@ from ..reporting.html import MISSING, figure, interval_text, number, page, png, 
 from ..reporting.statistics import Estimate, bootstrap_median, median_difference, rate_difference, wilson
 from .store import flag
 
-__all__ = ["describe", "write_report", "write_comparison", "arm_figures"]
+__all__ = ["describe", "write_report", "write_comparison", "arm_figures", "drilled_down",
+           "report_threshold"]
 
 
 def _list(values, unit: str = "") -> str:
@@ -370,9 +373,10 @@ def _pick(frame: pd.DataFrame) -> list[tuple[str, pd.Series]]:
     return picked
 
 
-def _drill_down(frame: pd.DataFrame, config, threshold, decimals: int,
-                names: dict[int, str]) -> list[tuple[str, bytes, str]]:
-    """The picked runs re-flown from their draws, as Fig. 4 of the paper draws a run."""
+def _flown(config, threshold, decimals: int, names: dict[int, str], title: str,
+           row: pd.Series) -> tuple[str, bytes, str]:
+    """One picked run re-flown from its draws and drawn, as Fig. 4 of the paper draws a run:
+    ``(file name, PNG, caption)``."""
     import tempfile
 
     from ..plots import figure_plant_run, figure_run
@@ -380,41 +384,95 @@ def _drill_down(frame: pd.DataFrame, config, threshold, decimals: int,
     from .draws import draw_run
     from .execution import fly
 
-    out = []
-    for title, row in _pick(frame):
-        run = int(row.run)
-        spec = draw_run(config, run)
-        _, result, diagnosis, _ = fly(config, threshold, spec)
-        stored = row.detection_time if pd.notna(row.detection_time) else None
-        again = diagnosis.detection_time
-        same = (stored is None and again is None) or (
-            stored is not None and again is not None and abs(stored - again) < 1e-9)
-        with tempfile.TemporaryDirectory() as folder:
-            path = Path(folder) / "run.png"
-            if config.stepped:
-                plant = context(config, threshold).loop.model
-                figure_plant_run(result, diagnosis, path, title=f"run {run}: {title}",
-                                 units=getattr(plant, "state_units", None))
-            else:
-                figure_run(result, diagnosis, path, title=f"run {run}: {title}")
-            png = path.read_bytes()
-        size = f"λ = {number(row['size'])}" if row.kind == "ploe" else \
-            f"{number(row['size'])} {_size_unit(row.kind)}"
-        what = (f"alarm at {number(again, decimals=decimals)} s, "
-                f"{number(again - row.onset, decimals=decimals)} s after the onset"
-                if again is not None else "no alarm")
-        signal = (f" Its fault signal |u − u_c| peaked at {number(row.fault_signal_peak, 2)} rad "
-                  f"and the residual at {number(row.peak_after, 2)} of the threshold."
-                  if "fault_signal_peak" in row and pd.notna(row.fault_signal_peak) else "")
-        check = ("re-flown from its draws with the same alarm as stored" if same else
-                 f"re-flown from its draws; the stored alarm was {number(stored)} s")
-        out.append((f"run_{run}.png", png,
-                    f"The {title}: run {run}, {row.kind} on actuator {_label(row.actuator, names)}, "
-                    f"{size}, from {number(row.onset)} s ({check}); {what}.{signal} "
-                    "Top: the states (solid) and the detector's estimates (dashed); middle: the "
-                    "residual against its threshold, the fault window shaded; bottom: the "
-                    "commanded and applied deflections."))
-    return out
+    run = int(row.run)
+    spec = draw_run(config, run)
+    _, result, diagnosis, _ = fly(config, threshold, spec)
+    stored = row.detection_time if pd.notna(row.detection_time) else None
+    again = diagnosis.detection_time
+    same = (stored is None and again is None) or (
+        stored is not None and again is not None and abs(stored - again) < 1e-9)
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "run.png"
+        if config.stepped:
+            plant = context(config, threshold).loop.model
+            figure_plant_run(result, diagnosis, path, title=f"run {run}: {title}",
+                             units=getattr(plant, "state_units", None))
+        else:
+            figure_run(result, diagnosis, path, title=f"run {run}: {title}")
+        png = path.read_bytes()
+    size = f"λ = {number(row['size'])}" if row.kind == "ploe" else \
+        f"{number(row['size'])} {_size_unit(row.kind)}"
+    what = (f"alarm at {number(again, decimals=decimals)} s, "
+            f"{number(again - row.onset, decimals=decimals)} s after the onset"
+            if again is not None else "no alarm")
+    signal = (f" Its fault signal |u − u_c| peaked at {number(row.fault_signal_peak, 2)} rad "
+              f"and the residual at {number(row.peak_after, 2)} of the threshold."
+              if "fault_signal_peak" in row and pd.notna(row.fault_signal_peak) else "")
+    check = ("re-flown from its draws with the same alarm as stored" if same else
+             f"re-flown from its draws; the stored alarm was {number(stored)} s")
+    return (f"run_{run}.png", png,
+            f"The {title}: run {run}, {row.kind} on actuator {_label(row.actuator, names)}, "
+            f"{size}, from {number(row.onset)} s ({check}); {what}.{signal} "
+            "Top: the states (solid) and the detector's estimates (dashed); middle: the "
+            "residual against its threshold, the fault window shaded; bottom: the "
+            "commanded and applied deflections.")
+
+
+def _flown_job(k: int) -> tuple[str, bytes, str]:
+    """Picked run ``k`` of the pool's payload, on a forked process of :func:`drilled_down`."""
+    from ..processes import inherited
+
+    config, threshold, decimals, names, picked = inherited()
+    return _flown(config, threshold, decimals, names, *picked[k])
+
+
+def report_threshold(folder: str | Path, config=None, threshold=None):
+    """The threshold the report re-flies its runs with: ``threshold``, else the one in the
+    folder's store (``None``: neither)."""
+    if threshold is None and config is not None and (Path(folder) / "campaign.json").exists():
+        from ..detection.decision import Threshold
+        from .store import CampaignStore
+
+        manifest = CampaignStore(folder).manifest()
+        threshold = Threshold(**manifest["threshold"]) if manifest else None
+    return threshold
+
+
+@contextmanager
+def drilled_down(frame: pd.DataFrame, config, threshold, drill_down: bool = True):
+    """The report's runs re-flown from the store (:func:`_pick`: the worst missed detection
+    and the latest detection), as a function that returns their ``(file name, PNG,
+    caption)``: none without ``drill_down``, the ``config`` or the ``threshold``.
+
+    Each run is re-flown and drawn on a forked process of its own from the moment the
+    context opens, while the caller summarises the campaign and draws the other figures
+    (a run's figure takes about 0.9 s, most of it matplotlib's text layout and rendering);
+    where forking is not possible or safe (:func:`smofdi.processes.can_fork`) or a child
+    dies, when the function is called. The figures are the same either way."""
+    from ..processes import can_fork, forked_pool
+
+    if not (drill_down and config is not None and threshold is not None):
+        yield list
+        return
+    decimals, names = _decimals(config), actuator_names(config)
+    picked = _pick(frame)
+
+    def in_turn():
+        return [_flown(config, threshold, decimals, names, *pick) for pick in picked]
+
+    if len(picked) == 0 or not can_fork():
+        yield in_turn
+        return
+    with forked_pool(len(picked), (config, threshold, decimals, names, picked)) as pool:
+        pending = [pool.submit(_flown_job, k) for k in range(len(picked))]
+
+        def collected():
+            try:
+                return [job.result() for job in pending]
+            except BrokenExecutor:  # a child died (killed, out of memory): in turn here
+                return in_turn()
+
+        yield collected
 
 
 def _percent(value) -> str:
@@ -474,23 +532,18 @@ def _why_no_runs(frame, config, threshold, drill_down: bool) -> str:
 
 
 def write_report(frame: pd.DataFrame, summary: dict, folder: str | Path, config=None,
-                 threshold=None, drill_down: bool = True) -> Path:
+                 threshold=None, drill_down: bool = True, flown=None) -> Path:
     """Write ``report.html`` and its PNG figures into ``folder``; ``threshold`` (or the
-    one in the folder's store) lets the report re-fly its drill-down runs."""
+    one in the folder's store) lets the report re-fly its drill-down runs. ``flown``: the
+    function of an open :func:`drilled_down` that gives them (default: one opened here)."""
     folder = Path(folder)
-    if threshold is None and config is not None:
-        from ..detection.decision import Threshold
-        from .store import CampaignStore
-
-        manifest = CampaignStore(folder).manifest() if (folder / "campaign.json").exists() \
-            else None
-        threshold = Threshold(**manifest["threshold"]) if manifest else None
+    threshold = report_threshold(folder, config, threshold)
     decimals = _decimals(config)
     names = actuator_names(config)
-    figures = _figures(frame, summary, names)
-    runs = []
-    if drill_down and config is not None and threshold is not None:
-        runs = _drill_down(frame, config, threshold, decimals, names)
+    with (nullcontext(flown) if flown is not None else
+          drilled_down(frame, config, threshold, drill_down)) as flown:
+        figures = _figures(frame, summary, names)
+        runs = flown()
     for name, image, _ in figures + runs:
         (folder / name).write_bytes(image)
     words = describe(config, len(frame), threshold) if config is not None else [

@@ -268,13 +268,17 @@ def write_summary(frame: pd.DataFrame, folder: str | Path, config=None, threshol
     campaign's ``config`` both say under which conditions (manoeuvre, sensors) it ran, and
     with its ``threshold`` (read from the folder's store when not given) the report re-flies
     the worst missed detection and the latest detection from their draws."""
-    from .report import write_report
+    from .report import drilled_down, report_threshold, write_report
 
     folder = Path(folder)
-    summary = summarise_campaign(frame, config.maneuver if config is not None else "none",
-                                 config.seed if config is not None else 0)
-    if config is not None:
-        summary["conditions"] = conditions(config)
-    (folder / "summary.json").write_text(json_text(summary))
-    write_report(frame, summary, folder, config, threshold, drill_down=drill_down)
+    threshold = report_threshold(folder, config, threshold)
+    # the drill-down runs re-fly and draw on forked processes while this one summarises
+    with drilled_down(frame, config, threshold, drill_down) as flown:
+        summary = summarise_campaign(frame, config.maneuver if config is not None else "none",
+                                     config.seed if config is not None else 0)
+        if config is not None:
+            summary["conditions"] = conditions(config)
+        (folder / "summary.json").write_text(json_text(summary))
+        write_report(frame, summary, folder, config, threshold, drill_down=drill_down,
+                     flown=flown)
     return summary
