@@ -130,6 +130,34 @@ def test_forked_workers_give_the_rows_of_one_worker(tmp_path, reference, monkeyp
     same_rows(single, expected)
 
 
+def test_the_rows_a_campaign_returns_are_those_its_chunk_files_hold(tmp_path, reference):
+    """run_campaign returns the rows from the tables it wrote, not from reading the chunk
+    files back: the same values and dtypes as a fresh store reading every file, also when
+    some chunks come from the files and some from memory (a resumed campaign)."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    from smofdi.campaigns import CampaignStore, chunk_ids
+    from smofdi.campaigns.store import IDENTITY_KEY
+
+    path, frame = reference
+    config = load_campaign(path)
+    chunks = chunk_ids(config, config.runs)
+    files = CampaignStore(expected_folder(path)).read(chunks)
+    assert len(files) == config.runs and list(frame.dtypes) == list(files.dtypes)
+    pd.testing.assert_frame_equal(frame, files, check_exact=True)
+    folder = tmp_path / "copy"
+    shutil.copytree(expected_folder(path), folder)
+    mixed = CampaignStore(folder)
+    for k, runs in chunks[::2]:  # half the chunks written again by this store, held
+        identity = json.loads(pq.read_schema(mixed.path(k)).metadata[IDENTITY_KEY])
+        mixed.write(k, files[files.run.isin(runs)].to_dict("records"), identity)
+    assert sorted(mixed._written) == [k for k, _ in chunks[::2]]
+    pd.testing.assert_frame_equal(mixed.read(chunks), files, check_exact=True)
+    pd.testing.assert_frame_equal(CampaignStore(folder).read(chunks), files, check_exact=True)
+
+
 @pytest.mark.parametrize("dies_on", [0, 5, 11])
 def test_a_worker_that_dies_leaves_its_chunks_to_threads(tmp_path, reference, monkeypatch,
                                                          dies_on):

@@ -150,6 +150,8 @@ class CampaignStore:
     def __init__(self, folder: str | Path):
         self.folder = Path(folder)
         self.chunks = self.folder / "chunks"
+        # each chunk this store wrote, as the table it wrote: read() takes it from here
+        self._written: dict[int, pa.Table] = {}
 
     @property
     def manifest_path(self) -> Path:
@@ -227,16 +229,17 @@ class CampaignStore:
     def checksum_path(self, chunk: int) -> Path:
         return self.folder / "checksums" / f"chunk-{chunk:05d}.sha256"
 
-    def write(self, chunk: int, rows: list[dict], identity: dict) -> None:
+    def write(self, chunk: int, rows: list[dict], identity: dict) -> pa.Table:
         """One chunk's rows, written straight by pyarrow against :func:`schema` (a failed
         run leaves its outcome columns empty), with its ``identity`` in the metadata, then
-        its checksum."""
+        its checksum; returns the rows' table (without the identity), which :meth:`read`
+        then takes instead of the file."""
         columns = {name: [_cell(row.get(name)) for row in rows] for name in COLUMNS}
         for name in _FLOATS:  # a missing number is NaN, as pandas reads it
             columns[name] = [float("nan") if v is None else float(v) for v in columns[name]]
-        table = pa.Table.from_pydict(columns, schema=schema())
-        table = table.replace_schema_metadata({**(table.schema.metadata or {}),
-                                               IDENTITY_KEY: json.dumps(identity).encode()})
+        rows_table = pa.Table.from_pydict(columns, schema=schema())
+        table = rows_table.replace_schema_metadata({**(rows_table.schema.metadata or {}),
+                                                    IDENTITY_KEY: json.dumps(identity).encode()})
         path = self.path(chunk)
         tmp = path.with_suffix(f".tmp{os.getpid()}")
         pq.write_table(table, tmp)
@@ -244,6 +247,13 @@ class CampaignStore:
         os.replace(tmp, path)
         self.checksum_path(chunk).parent.mkdir(exist_ok=True)
         self._atomic(self.checksum_path(chunk), checksum.encode())
+        self._written[chunk] = rows_table
+        return rows_table
+
+    def keep(self, chunk: int, table: pa.Table) -> None:
+        """Chunk ``chunk`` as another process wrote it into this folder (a forked worker's
+        :meth:`write`), its rows' table: :meth:`read` takes it instead of the file."""
+        self._written[chunk] = table
 
     def check(self, chunk: int, identity: dict) -> str | None:
         """Why chunk ``chunk`` is not the finished chunk ``identity`` describes (``None``:
@@ -286,20 +296,27 @@ class CampaignStore:
 
     def read(self, chunks=None) -> pd.DataFrame:
         """The rows of ``chunks`` (``(k, runs)`` pairs; default every chunk file), sorted by
-        run; with ``chunks``, every run id of theirs exactly once or a :class:`ConfigError`."""
+        run; with ``chunks``, every run id of theirs exactly once or a :class:`ConfigError`.
+        A chunk this store wrote is taken as the table it wrote (the file holds the same);
+        the others are read from their files."""
         if chunks is None:
-            files = sorted(self.chunks.glob("chunk-*.parquet"))
+            files, held = sorted(self.chunks.glob("chunk-*.parquet")), []
         else:
-            files = [self.path(k) for k, _ in chunks]
-        if not files:
+            files = [self.path(k) for k, _ in chunks if k not in self._written]
+            held = [self._written[k] for k, _ in chunks if k in self._written]
+        if not files and not held:
             return pd.DataFrame()
         # one pyarrow dataset over the files (read on threads) and one conversion: a
-        # pandas frame per chunk cost 0.25 s per 1,000 runs. The chunks share schema();
+        # pandas frame per chunk cost 0.25 s per 1,000 runs, reading 10,000 runs' 400
+        # chunk files back 0.7 s (the tables written, 0.07 s). The chunks share schema();
         # the conversion takes its pandas metadata, not the first chunk's identity.
-        table = ds.dataset([str(f) for f in files], format="parquet").to_table()
-        metadata = {key: value for key, value in (table.schema.metadata or {}).items()
-                    if key != IDENTITY_KEY}
-        frame = table.replace_schema_metadata(metadata).to_pandas()
+        tables = held
+        if files:
+            table = ds.dataset([str(f) for f in files], format="parquet").to_table()
+            tables = [table.replace_schema_metadata(
+                {key: value for key, value in (table.schema.metadata or {}).items()
+                 if key != IDENTITY_KEY})] + held
+        frame = pa.concat_tables(tables).to_pandas()
         frame = frame.sort_values("run").reset_index(drop=True)
         if chunks is not None:
             expected = [r for _, runs in chunks for r in runs]
