@@ -229,11 +229,10 @@ class CampaignStore:
     def checksum_path(self, chunk: int) -> Path:
         return self.folder / "checksums" / f"chunk-{chunk:05d}.sha256"
 
-    def write(self, chunk: int, rows: list[dict], identity: dict) -> pa.Table:
+    def write(self, chunk: int, rows: list[dict], identity: dict) -> None:
         """One chunk's rows, written straight by pyarrow against :func:`schema` (a failed
         run leaves its outcome columns empty), with its ``identity`` in the metadata, then
-        its checksum; returns the rows' table (without the identity), which :meth:`read`
-        then takes instead of the file."""
+        its checksum; the rows' table (without the identity) is kept for :meth:`read`."""
         columns = {name: [_cell(row.get(name)) for row in rows] for name in COLUMNS}
         for name in _FLOATS:  # a missing number is NaN, as pandas reads it
             columns[name] = [float("nan") if v is None else float(v) for v in columns[name]]
@@ -248,12 +247,6 @@ class CampaignStore:
         self.checksum_path(chunk).parent.mkdir(exist_ok=True)
         self._atomic(self.checksum_path(chunk), checksum.encode())
         self._written[chunk] = rows_table
-        return rows_table
-
-    def keep(self, chunk: int, table: pa.Table) -> None:
-        """Chunk ``chunk`` as another process wrote it into this folder (a forked worker's
-        :meth:`write`), its rows' table: :meth:`read` takes it instead of the file."""
-        self._written[chunk] = table
 
     def check(self, chunk: int, identity: dict) -> str | None:
         """Why chunk ``chunk`` is not the finished chunk ``identity`` describes (``None``:
