@@ -67,6 +67,11 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--full", action="store_true")
     args = parser.parse_args()
+    # the user's environment, for --full: a dask LocalCluster sets MALLOC_TRIM_THRESHOLD_=65536
+    # (and OMP_NUM_THREADS=1, ...) in this process's os.environ for its workers, and a
+    # command started after it inherits them: the 10,000-run realistic campaign then took
+    # 34.3 s instead of 31.3 s (glibc returning the runs' freed arrays to the system)
+    environment = dict(os.environ)
     results = {"runs_measured": args.runs}
     for name in ("paper", "realistic"):
         config = replace(load_campaign(name), runs=10_000)
@@ -102,7 +107,7 @@ def main() -> None:
             start = time.perf_counter()
             subprocess.run([sys.executable, "-m", "smofdi", "campaign", path, "--workers", "2",
                             "--out", os.path.join(out, "run")], check=True,
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=environment)
             results["realistic_10000_measured_s"] = time.perf_counter() - start
     for name in ("paper", "realistic"):
         results[f"{name}_10000_under_30_s"] = bool(results[f"{name}_10000_projected_s"] < 30)
