@@ -230,12 +230,14 @@ class SMODesign:
         out = np.empty((max(t.size - 1, 0), self.W.shape[0]))
         steps = np.round(np.diff(t), 12)
         spacings = np.unique(steps)
+        key = np.ascontiguousarray(lv, float).tobytes()
         for dt in spacings:
-            # one spacing (a uniform record): every row, without gathering them
-            rows = slice(None) if spacings.size == 1 else np.flatnonzero(steps == dt)
-            Phi, Gamma = _interval_relation(np.ascontiguousarray(lv, float).tobytes(),
-                                             lv.shape[0], float(dt))
-            after = e_y[1:] if spacings.size == 1 else e_y[rows + 1]
+            if spacings.size == 1:  # a uniform record: every row, without gathering them
+                rows, after = slice(None), e_y[1:]
+            else:
+                rows = np.flatnonzero(steps == dt)
+                after = e_y[rows + 1]
+            Phi, Gamma = _interval_relation(key, lv.shape[0], float(dt))
             jump = after - e_y[:-1][rows] @ Phi.T
             out[rows] = (np.linalg.solve(Gamma, jump.T).T + held[rows]) @ self.W.T
         return out
