@@ -25,7 +25,7 @@ from collections.abc import Callable
 from concurrent import futures
 from contextlib import contextmanager
 
-__all__ = ["cores", "can_fork", "forked_pool", "fork_map", "inherited"]
+__all__ = ["cores", "can_fork", "forked_pool", "fork_map", "fork_started", "inherited"]
 
 
 def cores() -> int:
@@ -85,15 +85,43 @@ def _mapped(k: int):
     return function(jobs[k])
 
 
+@contextmanager
+def fork_started(function: Callable, jobs: list, processes: int | None = None):
+    """``[function(job) for job in jobs]`` started on forked processes (default one per
+    core, at most one per job) as the context opens, where that is possible and safe; yields
+    a function that returns the results in order once they are done, so that this process
+    works meanwhile. Where forking is not possible, or a child dies (killed, out of memory),
+    the jobs run in turn here when that function is called."""
+    processes = min(cores() if processes is None else processes, len(jobs))
+
+    def in_turn() -> list:
+        return [function(job) for job in jobs]
+
+    if processes < 1 or not can_fork():
+        yield in_turn
+        return
+    with forked_pool(processes, (function, jobs)) as pool:
+        try:
+            pending = [pool.submit(_mapped, k) for k in range(len(jobs))]
+        except futures.BrokenExecutor:
+            pending = None
+
+        def results() -> list:
+            if pending is not None:
+                try:
+                    return [job.result() for job in pending]
+                except futures.BrokenExecutor:
+                    pass
+            return in_turn()
+
+        yield results
+
+
 def fork_map(function: Callable, jobs: list, processes: int | None = None) -> list:
     """``[function(job) for job in jobs]``, on forked processes (default one per core) where
     that is possible and safe, else in turn; a child that dies (killed, out of memory)
     leaves the jobs to this process."""
-    processes = min(cores() if processes is None else processes, len(jobs))
-    if processes < 2 or not can_fork():
+    if min(cores() if processes is None else processes, len(jobs)) < 2:
         return [function(job) for job in jobs]
-    try:
-        with forked_pool(processes, (function, jobs)) as pool:
-            return list(pool.map(_mapped, range(len(jobs))))
-    except futures.BrokenExecutor:
-        return [function(job) for job in jobs]
+    with fork_started(function, jobs, processes) as results:
+        return results()

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import html
 import math
-from concurrent.futures import BrokenExecutor
 from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
@@ -418,14 +417,6 @@ def _flown(config, threshold, decimals: int, names: dict[int, str], title: str,
             "commanded and applied deflections.")
 
 
-def _flown_job(k: int) -> tuple[str, bytes, str]:
-    """Picked run ``k`` of the pool's payload, on a forked process of :func:`drilled_down`."""
-    from ..processes import inherited
-
-    config, threshold, decimals, names, picked = inherited()
-    return _flown(config, threshold, decimals, names, *picked[k])
-
-
 def report_threshold(folder: str | Path, config=None, threshold=None):
     """The threshold the report re-flies its runs with: ``threshold``, else the one in the
     folder's store (``None``: neither)."""
@@ -444,35 +435,22 @@ def drilled_down(frame: pd.DataFrame, config, threshold, drill_down: bool = True
     and the latest detection), as a function that returns their ``(file name, PNG,
     caption)``: none without ``drill_down``, the ``config`` or the ``threshold``.
 
-    Each run is re-flown and drawn on a forked process of its own from the moment the
-    context opens, while the caller summarises the campaign and draws the other figures
-    (a run's figure takes about 0.9 s, most of it matplotlib's text layout and rendering);
-    where forking is not possible or safe (:func:`smofdi.processes.can_fork`) or a child
-    dies, when the function is called. The figures are the same either way."""
-    from ..processes import can_fork, forked_pool
+    Each run is re-flown and drawn on a forked process of its own
+    (:func:`smofdi.processes.fork_started`) from the moment the context opens, while the
+    caller summarises the campaign and draws the other figures (a run's figure takes about
+    0.9 s, most of it matplotlib's text layout and rendering); where forking is not
+    possible or safe (:func:`smofdi.processes.can_fork`) or a child dies, when the function
+    is called. The figures are the same either way."""
+    from ..processes import fork_started
 
     if not (drill_down and config is not None and threshold is not None):
         yield list
         return
     decimals, names = _decimals(config), actuator_names(config)
     picked = _pick(frame)
-
-    def in_turn():
-        return [_flown(config, threshold, decimals, names, *pick) for pick in picked]
-
-    if len(picked) == 0 or not can_fork():
-        yield in_turn
-        return
-    with forked_pool(len(picked), (config, threshold, decimals, names, picked)) as pool:
-        pending = [pool.submit(_flown_job, k) for k in range(len(picked))]
-
-        def collected():
-            try:
-                return [job.result() for job in pending]
-            except BrokenExecutor:  # a child died (killed, out of memory): in turn here
-                return in_turn()
-
-        yield collected
+    with fork_started(lambda pick: _flown(config, threshold, decimals, names, *pick), picked,
+                      processes=len(picked)) as flown:
+        yield flown
 
 
 def _percent(value) -> str:
