@@ -255,6 +255,47 @@ def test_dop853_with_an_observer_and_noise_agrees_with_the_reference(loop):
     np.testing.assert_allclose(fast.y, reference.y, rtol=0, atol=1e-9)
 
 
+def test_observers_integrated_along_the_plants_path_keep_the_joint_runs_accuracy(
+        loop, monkeypatch):
+    """The plant integrated first, alone, on its 0.1 s DOP853 steps, then the five sliding
+    mode observers on their 4 ms RK4 grid along its dense output: against Radau at rtol
+    1e-10 the plant is within 1e-8 of its range (0.1 s steps of an 8th-order method), the
+    injections off no more than those of the joint integration right after t = 0 and the
+    fault's onset and end (RK4 at the boundary layer's step limit, the same for both), and
+    within 2e-5 elsewhere (the threshold is ~2e-4). The plant's stage states are the
+    tableau's combinations of the path's derivatives: its exact states at the stage times
+    instead leave the observers 3e-4 to 1e-3 off after each transient (RK4's stage order
+    against the stiff output error)."""
+    import smofdi.simulation.engine as engine
+    from smofdi.detection.scheme import build_scheme
+
+    simulator = loop.simulator(observers=build_scheme(loop.linear).observers())
+    scenario = Scenario(duration=12.0, dt=0.01, initial_state=PERTURBED, record_every=1,
+                        faults=(Stuck(1, 4.0, 8.0, value=0.006),))
+    along = simulator.run(scenario)
+    reference = simulator.run_reference(scenario, rtol=1e-10, atol=1e-12)
+    with monkeypatch.context() as patch:
+        patch.setattr(engine.ClosedLoopRunner, "plant_path", lambda self, *args: None)
+        joint = simulator.run(scenario)
+    t = reference.t
+    np.testing.assert_array_equal(along.t, t)
+    span = np.ptp(reference.x, axis=0)
+    assert np.max(np.abs(along.x - reference.x) / span) < 1e-8
+    transient = (t < 1.0) | ((t >= 4.0) & (t < 4.5)) | ((t >= 8.0) & (t < 8.5))
+
+    def error(result, mask):
+        return max(np.max(np.abs(result.observers[k].nu[mask] - reference.observers[k].nu[mask]))
+                   for k in reference.observers)
+    assert error(along, transient) <= 1.01 * error(joint, transient)
+    assert error(along, ~transient) < 2e-5
+    np.testing.assert_allclose(along.u, joint.u, rtol=0, atol=1e-9)
+    # a plant that leaves its bound: integrated with its observers, it stops where it does
+    open_loop = loop.simulator(observers=simulator.observers, K=np.zeros((4, 6)))
+    diverged = open_loop.run(Scenario(duration=60.0, dt=0.01, initial_state=PERTURBED))
+    assert diverged.status is Status.DIVERGED and 0.0 < diverged.t_end < 60.0
+    assert diverged.t[-1] <= diverged.t_end and np.all(np.isfinite(diverged.x))
+
+
 def test_dop853_run_that_blows_up_returns_diverged(loop):
     open_loop = loop.simulator(K=np.zeros((4, 6)))
     result = open_loop.run(Scenario(duration=60.0, dt=0.05, initial_state=PERTURBED,

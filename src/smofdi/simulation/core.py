@@ -4,8 +4,9 @@ observers, integrated by any explicit Runge-Kutta tableau.
 :func:`integrate` runs one scenario: fixed steps on a given grid (landing on every fault and
 manoeuvre time), the stages of a :class:`~smofdi.simulation.tableaus.Tableau` (RK4, DOP853,
 ...), samples recorded at the step starts or, for a method with a dense output, anywhere
-inside a step, and one divergence rule. The plant is a strategy resolved when the loop is
-compiled (:mod:`smofdi.simulation.plants`). Nothing here validates input:
+inside a step, and one divergence rule; with continuous-time observers, the plant first on
+its own long steps and the observers after it along its path. The plant is a strategy
+resolved when the loop is compiled (:mod:`smofdi.simulation.plants`). Nothing here validates input:
 :mod:`smofdi.simulation.engine` does, once, before the call.
 
 The integrated state is ``s = [x (n), actuator positions (m, when modelled), z_1, z_2, ...]``
@@ -401,11 +402,13 @@ def _reconfigured(ftc, t, xt, xref, exo, u0, last, has_last, out
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank, frames, ws,
-                    ds, signals, mode):  # pragma: no cover
+                    ds, signals, mode, given=False):  # pragma: no cover
     """The closed-loop derivative ``ds`` and the signals of one sample.
 
     ``mode``: ``DERIVATIVE`` (a Runge-Kutta stage: signals only as far as the derivative
-    needs them), ``BOTH``, or ``SIGNALS`` (a recorded sample: no derivative). ``exo`` holds
+    needs them), ``BOTH``, or ``SIGNALS`` (a recorded sample: no derivative). With ``given``
+    the plant follows a path integrated apart: its derivative is the caller's, not computed
+    (``ds`` of the plant's states is left as it is). ``exo`` holds
     the exogenous inputs ``[u, g, eta]`` at ``t`` (empty: none); ``bank`` is ``None`` for a
     loop without observers, which compiles a specialisation without their code. With
     ``frames`` (a :class:`~smofdi.simulation.records.FrameRecord`, the sampled-data loop) the
@@ -459,7 +462,7 @@ def closed_loop_rhs(t, tm, s, noise, exo, plant, loop, scenario, actuators, bank
         uc[i] = _clip(u_op[i] + position, limit) - u_op[i]
         signals.uc[i] = uc[i]
     derivative = mode != SIGNALS
-    if derivative:
+    if derivative and not given:
         plant_derivative(plant, ws.plant, t, s[:n], u_abs, ws.xdot)  # eq. (1)
         unc = scenario.uncertainty
         eta = ws.eta
@@ -761,7 +764,7 @@ def _dense_state(s, Q, degree, theta, out):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True, _nrt=False)
-def integrate(plant, loop, scenario, actuators, bank, frames, grid, method, buffers, out
+def integrate(plant, loop, scenario, actuators, bank, frames, path, grid, method, buffers, out
               ):  # pragma: no cover
     """Integrate one run on ``grid.t`` with the tableau that the record ``method`` selects
     (:func:`method_record`); record at ``grid.t_out``.
@@ -781,6 +784,16 @@ def integrate(plant, loop, scenario, actuators, bank, frames, grid, method, buff
     command held until the next frame), and the recorded samples are the frames that
     ``frames.record`` marks, with the flight computer's signals; between frames the plant
     alone is integrated.
+
+    With ``path`` (:class:`~smofdi.simulation.records.PathRecord`) the plant and its
+    observers are integrated one after the other, on grids of their own (the observers do not
+    act on the plant). Without ``bank`` the plant is integrated and ``path`` keeps its dense
+    output on every step. With ``bank`` the observers are integrated along that path: the
+    plant's derivative at each stage is the path's at the stage time (no evaluation of the
+    plant), its stage state the tableau's combination of them, as if it were integrated with
+    the observers by the same steps (the observers' stiff output error then sees the plant's
+    stage states and its own alike, which keeps the method's order; the path's exact states
+    at the stages would lose it), and every step ends on the path's state.
     """
     cols, vals, nnz, c, P, stages, fsal = tableau_of(method)
     n_rows = c.shape[0]  # the stages of the dense output included; row n_rows of cols is b
@@ -800,6 +813,13 @@ def integrate(plant, loop, scenario, actuators, bank, frames, grid, method, buff
     status = STATUS_COMPLETED
     t_end = t_grid[steps]
     reuse = False
+    writes = reads = False  # the plant's path kept, or followed
+    width = 0  # its integrated states
+    along = 0  # the path's step at the current time
+    if path is not None:
+        writes = bank is None
+        reads = not writes
+        width = path.x.shape[0]
     for k in range(steps):
         t = t_grid[k]
         h = t_grid[k + 1] - t
@@ -815,7 +835,7 @@ def integrate(plant, loop, scenario, actuators, bank, frames, grid, method, buff
         else:
             first = recorded
             stop, at_start, inside = _step_samples(t_out, first, t, h, last)
-        dense = inside and degree > 0
+        dense = (inside or writes) and degree > 0
         # stages: the step's own, the first-same-as-last one where the next step reuses it,
         # the dense output's where a sample needs it
         reuse_next = fsal and bank is None and not last and not grid.restart[k + 1]
@@ -831,6 +851,10 @@ def integrate(plant, loop, scenario, actuators, bank, frames, grid, method, buff
             i = start_stage + e
             if i == count:  # the stages are done: the new state, divergence, dense output
                 _combine(s, h, cols, vals, nnz, n_rows, K, y1)  # y1 = y + h sum_q b_q k_q
+                if reads:  # the step ends on the path
+                    along = _path_state(path, along, end, tm)
+                    for j in range(width):
+                        y1[j] = path.x[j]
                 bad = diverged(y1, loop.x_op, loop.bound)
                 if bad:  # keep only the sample at the start of the failed step
                     stop = first + (1 if at_start else 0)
@@ -865,7 +889,11 @@ def integrate(plant, loop, scenario, actuators, bank, frames, grid, method, buff
                 mode = SIGNALS
             closed_loop_rhs(t_eval, tm_eval, tmp, noise_k, exo, plant, loop, scenario,
                             actuators, bank, frames, ws, target,
-                            buffers.signals if keep else buffers.scratch, mode)
+                            buffers.signals if keep else buffers.scratch, mode, reads)
+            if reads and i < count:  # the plant's derivative: the path's
+                along = _path_state(path, along, t_eval, tm)
+                for j in range(width):
+                    target[j] = path.xdot[j]
             if keep:
                 _record(sample, t_out[sample], s if mode == BOTH else tmp, n,
                         buffers.signals, out)
@@ -874,6 +902,11 @@ def integrate(plant, loop, scenario, actuators, bank, frames, grid, method, buff
             status = STATUS_DIVERGED
             t_end = end
             break
+        if writes:  # the step's dense output, for the observers
+            for j in range(s.shape[0]):
+                path.s[k, j] = s[j]
+                for d in range(degree):
+                    path.Q[k, d, j] = Q[d, j]
         for j in range(s.shape[0]):
             s[j] = y1[j]
         if reuse_next:
@@ -884,6 +917,40 @@ def integrate(plant, loop, scenario, actuators, bank, frames, grid, method, buff
         recorded = _frame(frames.at[steps], t_end, s, n, plant, loop, scenario, actuators,
                           frames, ws, buffers, out, recorded)
     return status, recorded, t_end
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _path_state(path, along, t, tm):  # pragma: no cover
+    """``path.x, path.xdot``: the path's state and derivative at ``t``, a stage time of the
+    step whose midpoint is ``tm``, from the dense output of the path's step that holds ``t``
+    (from ``along`` on); a ``t`` on a step's start that ends the observers' step takes the
+    step before it (the left side of a breakpoint, where the derivative jumps). Evaluated
+    once per time and step (a step's end is the next one's start; RK4's two middle stages
+    share a time). Returns the index of the step that holds ``t``."""
+    T = path.t
+    last = T.shape[0] - 2
+    while along < last and T[along + 1] <= t:
+        along += 1
+    q = along
+    if q > 0 and t - T[q] <= 1e-9 * (T[q + 1] - T[q]) and tm < T[q]:
+        q -= 1
+    if t == path.at[0] and q == path.at[1]:
+        return along
+    path.at[0] = t
+    path.at[1] = q
+    H = T[q + 1] - T[q]
+    theta = (t - T[q]) / H
+    Q = path.Q
+    degree = Q.shape[1]
+    for j in range(path.x.shape[0]):
+        value = 0.0
+        slope = 0.0
+        for d in range(degree - 1, -1, -1):  # s + sum_d Q_d theta^(d+1), by Horner's rule
+            value = (value + Q[q, d, j]) * theta
+            slope = slope * theta + (d + 1) * Q[q, d, j]
+        path.x[j] = path.s[q, j] + value
+        path.xdot[j] = slope / H
+    return along
 
 
 @numba.njit(cache=True, nogil=True, inline="always")

@@ -6,7 +6,8 @@ run (the plant record, operating point, gains, observers, actuators), packed onc
 checks a :class:`Scenario` against the loop, builds the time grid (steps land on every fault
 and manoeuvre time, no longer than the observers' step rule), the noise, the initial state
 and the scenario's records, integrates with the scenario's method (any tableau of
-:mod:`smofdi.simulation.tableaus`), and assembles a :class:`SimulationResult`. ``run_batch``
+:mod:`smofdi.simulation.tableaus`; continuous-time observers after the plant, along its path,
+see :meth:`ClosedLoopRunner.plant_path`), and assembles a :class:`SimulationResult`. ``run_batch``
 runs many scenarios on several cores (the loop releases the GIL); ``run_reference``
 integrates the same closed loop with scipy's ``solve_ivp`` at tight tolerance, assembled in
 plain Python, for checking.
@@ -50,7 +51,7 @@ from ..observers.form import Observer, ObserverForm, step_limit
 from ..validation import as_matrix
 from .allocation import MAX_VARIABLES
 from .core import STATUS_DIVERGED, integrate, method_record
-from .plants import HSVPlant, TrajectoryHSVPlant, plant_rates, plant_scratch
+from .plants import HSVPlant, LinearPlant, TrajectoryHSVPlant, plant_rates, plant_scratch
 from .records import (
     ActuatorRecord,
     ExogenousRecord,
@@ -58,6 +59,7 @@ from .records import (
     GridRecord,
     LoopRecord,
     ObserverBank,
+    PathRecord,
     ReconfigurationRecord,
     ReferenceRecord,
     ScenarioRecord,
@@ -78,6 +80,12 @@ __all__ = ["BatchRunner", "ClosedLoopRunner", "PackedLoop", "Simulator", "DEFAUL
 
 #: A run has diverged when a deviation from trim exceeds this: rates 5 rad/s, angles 60 deg.
 DEFAULT_BOUND = np.array([5.0, 5.0, 5.0] + [math.radians(60.0)] * 3)
+#: [s] the plant's longest DOP853 step when its continuous-time observers are integrated
+#: after it on their own finer grid (see :meth:`ClosedLoopRunner.plant_path`) ...
+PLANT_STEP = 0.1
+#: ... and the most ``h |lambda|`` for the fastest pole of the closed loop at the operating
+#: point (DOP853's local error is then about ``(h |lambda|)^9 / 9! = 5e-9`` of the mode)
+PLANT_STEP_POLE = 0.5
 
 
 @dataclass(frozen=True)
@@ -105,6 +113,8 @@ class PackedLoop:
     state_names, input_names : names of the plant's states and inputs
     max_step : the observers' step rule (:func:`smofdi.observers.step_limit`)
     z0_maps : per observer, the matrix taking ``y(0)`` to its initial state
+    plant_step : the plant's step when it is integrated apart from its observers
+        (:func:`plant_step`)
     """
 
     plant: tuple
@@ -116,6 +126,7 @@ class PackedLoop:
     input_names: tuple[str, ...]
     max_step: float
     z0_maps: tuple[np.ndarray, ...]
+    plant_step: float = PLANT_STEP
     discrete: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -189,7 +200,38 @@ def pack_loop(plant: tuple, *, x_op, u_op, K, C, D, bound, actuators: ActuatorRe
     z0_maps = tuple(np.linalg.pinv(f.Hz) @ (np.linalg.pinv(f.C) - f.Hy) for f in forms)
     return PackedLoop(plant, LoopRecord(x_op, u_op, K, C, D, bound), actuators, bank, forms,
                       tuple(state_names), tuple(input_names),
-                      min([step_limit(f) for f in forms], default=np.inf), z0_maps)
+                      min([step_limit(f) for f in forms], default=np.inf), z0_maps,
+                      plant_step(plant, x_op, u_op, K, actuators) if forms else PLANT_STEP)
+
+
+def plant_step(plant, x_op, u_op, K, actuators: ActuatorRecord) -> float:
+    """The plant's DOP853 step integrated apart from its observers: :data:`PLANT_STEP`, or
+    shorter where the closed loop's fastest pole at the operating point needs it (``h
+    |lambda| <= PLANT_STEP_POLE``) in ``A - B K``, with first-order actuators ``[[A, B],
+    [-K/tau, -I/tau]]`` (``A, B`` a linear plant's, else by central differences of the
+    plant's rates)."""
+    scratch = plant_scratch(plant)
+    n, m = x_op.size, u_op.size
+
+    def jacobian(f, z, size):
+        columns = []
+        for j in range(size):
+            step = 1e-6 * max(1.0, abs(z[j]))
+            e = np.zeros(size)
+            e[j] = step
+            columns.append((f(z + e) - f(z - e)) / (2 * step))
+        return np.column_stack(columns)
+
+    if isinstance(plant, LinearPlant):
+        A, B = plant.A, plant.B
+    else:
+        A = jacobian(lambda x: plant_rates(plant, scratch, x, u_op), x_op, n)
+        B = jacobian(lambda u: plant_rates(plant, scratch, x_op, u), u_op, m)
+    tau = actuators.time_constant
+    J = A - B @ K if tau <= 0 else np.block([[A, B], [-K / tau, -np.eye(m) / tau]])
+    fastest = float(np.max(np.abs(np.linalg.eigvals(J))))
+    return PLANT_STEP if not np.isfinite(fastest) or fastest == 0 else \
+        min(PLANT_STEP, PLANT_STEP_POLE / fastest)
 
 
 class BatchRunner:
@@ -384,13 +426,51 @@ class ClosedLoopRunner(BatchRunner):
             uncertainty_record(scenario.uncertainty),
             self._exogenous(exogenous, t_grid, sample_times, method) if exogenous else
             no_exogenous(2 * pk.m + pk.h))
+        # the observers do not act on the plant: integrate it first on its own long steps,
+        # then the observers on their grid along its path (both together with a dense
+        # output to record, a reconfiguration, which switches between the observers' steps,
+        # or when the plant leaves its bound)
+        apart = (bank is not None and step_rule and scenario.output_dt is None
+                 and loop.ftc is None)
+        path = self.plant_path(scenario, plant, loop, record, s0, exogenous) if apart else None
         no = len(pk.forms)
         bufs = _buffers(pk, plant, no, s0.size, method)
         out = outputs(t_out.size, pk.n, pk.m, pk.p, no)
         status, recorded, t_end = _integrate(
-            (plant, loop, record, pk.actuators, bank, frames, grid,
+            (plant, loop, record, pk.actuators, bank, frames, path, grid,
              method_record(scenario.method), bufs, out))
         return self.result(scenario, out, recorded, status == STATUS_DIVERGED, t_end, trim)
+
+    def plant_path(self, scenario: Scenario, plant, loop, record: ScenarioRecord,
+                   s0: np.ndarray, exogenous: Exogenous | None = None) -> PathRecord | None:
+        """The plant's path for its continuous-time observers, integrated before them: the
+        plant (with its actuators) alone, by DOP853 on uniform steps of :data:`PLANT_STEP`
+        landing on the breakpoints, with the dense output of every step kept; ``None`` when
+        the plant leaves its bound (the run is then integrated with its observers, to stop
+        where the plant does).
+
+        The observers' step rule binds only them: integrated with them, the plant took their
+        4 ms RK4 steps too (a 20 s run: 20,000 evaluations of its right-hand side); alone it
+        takes 200 steps of 15 (its state within 1e-9 of a Radau run at rtol 1e-10), or shorter
+        steps where its own poles need them (:attr:`PackedLoop.plant_step`).
+        """
+        pk = self.packed
+        width = pk.n + (pk.m if pk.actuated else 0)
+        t_plant, restarts = scenario.plant_layout(pk.plant_step)
+        dop853 = tableau("dop853")
+        none = np.zeros(0)
+        if exogenous:
+            record = record._replace(exogenous=self._exogenous(exogenous, t_plant, none, dop853))
+        grid = GridRecord(t_plant, restarts, none, np.zeros((0, pk.p)), s0[:width])
+        steps, degree = t_plant.size - 1, dop853.P.shape[1]
+        e = np.empty
+        path = PathRecord(t_plant, e((steps, width)), e((steps, degree, width)), e(width),
+                          e(width), np.array([np.nan, -1.0]))
+        status, _, _ = _integrate(
+            (plant, loop, record, pk.actuators, None, None, path, grid,
+             method_record("dop853"), _buffers(pk, plant, 0, width, dop853),
+             _no_outputs(pk.n, pk.m, pk.p)))
+        return None if status == STATUS_DIVERGED else path
 
     def run_faults(self, scenario: Scenario) -> tuple[Fault, ...]:
         """The faults as the loop applies them (the scenario's)."""
@@ -562,9 +642,10 @@ def _integrate(args: tuple):
     first call of each such kind goes through the dispatcher, and later ones straight to the
     compiled entry point of the specialisation it chose.
     """
-    plant, loop, bank, frames, method = args[0], args[1], args[4], args[5], args[7]
+    plant, loop, bank, frames, path, method = args[0], args[1], args[4], args[5], args[6], args[8]
     key = (type(plant), bank is None, frames is None,
-           frames is None or frames.schedule is None, loop.ftc is None, type(method))
+           frames is None or frames.schedule is None, loop.ftc is None, path is None,
+           type(method))
     entry = _ENTRY_POINTS.get(key)
     if entry is not None:
         return entry(*args)
@@ -604,6 +685,12 @@ def uncertainty_record(uncertainty: Uncertainty) -> UncertaintyRecord:
 
 
 _THREAD = threading.local()
+
+
+@functools.lru_cache(maxsize=16)
+def _no_outputs(n: int, m: int, p: int):
+    """Outputs of no samples (a plant path records none)."""
+    return outputs(0, n, m, p, 0)
 
 
 def _buffers(pk: PackedLoop, plant, observers: int, ns: int, method: Tableau):

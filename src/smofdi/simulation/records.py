@@ -19,8 +19,8 @@ from ..faults import fault_arrays
 
 __all__ = [
     "LoopRecord", "ActuatorRecord", "FaultRecord", "ReferenceRecord", "UncertaintyRecord",
-    "ExogenousRecord", "ScenarioRecord", "GridRecord", "FrameRecord", "ScheduleRecord",
-    "ReconfigurationRecord",
+    "ExogenousRecord", "ScenarioRecord", "GridRecord", "PathRecord", "FrameRecord",
+    "ScheduleRecord", "ReconfigurationRecord",
     "ObserverBank", "SparseRows",
     "sparse_rows", "Workspace", "Signals",
     "Outputs", "Buffers", "kernel_array", "pack_observers", "fault_record", "signals",
@@ -163,6 +163,22 @@ class GridRecord(NamedTuple):
     t_out: np.ndarray
     noise: np.ndarray
     s0: np.ndarray
+
+
+class PathRecord(NamedTuple):
+    """The plant's path, integrated apart on its own steps (the observers do not act on it),
+    for observers integrated after it (:func:`smofdi.simulation.core.integrate`): the step
+    times ``t (steps + 1,)``, the integrated plant state (plant, actuator positions) at each
+    step's start ``s (steps, np)`` and the coefficients of its dense output there ``Q (steps,
+    D, np)`` (``s + sum_d Q_d theta^(d+1)``); ``x, xdot (np,)`` the path at the time and on
+    the step that ``at (2,)`` holds (scratch)."""
+
+    t: np.ndarray
+    s: np.ndarray
+    Q: np.ndarray
+    x: np.ndarray
+    xdot: np.ndarray
+    at: np.ndarray
 
 
 class ScheduleRecord(NamedTuple):

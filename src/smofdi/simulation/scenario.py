@@ -335,6 +335,14 @@ class Scenario:
         return _layout(self._breakpoint_key, min(self.dt, max_step), self.duration, rate,
                        self.first_step, self.step_growth)
 
+    def plant_layout(self, step: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(grid, restarts)`` of the plant integrated apart from its observers: uniform
+        steps of at most ``step`` between the breakpoints (frames play no part: the sensors
+        are the observers' concern), shared like :meth:`layout`'s."""
+        grid, restarts, _ = _layout(self._breakpoint_key, min(step, self.duration),
+                                    self.duration, None)
+        return grid, restarts
+
     @functools.cached_property
     def _breakpoint_key(self) -> tuple:
         return tuple(self._breakpoints.tolist())
