@@ -942,13 +942,11 @@ def _path_state(path, along, t, tm):  # pragma: no cover
     theta = (t - T[q]) / H
     Q = path.Q
     degree = Q.shape[1]
-    for j in range(path.x.shape[0]):
-        value = 0.0
+    _dense_state(path.s[q], Q[q], degree, theta, path.x)  # the loop's own dense output
+    for j in range(path.xdot.shape[0]):  # and its derivative, sum_d (d+1) Q_d theta^d / H
         slope = 0.0
-        for d in range(degree - 1, -1, -1):  # s + sum_d Q_d theta^(d+1), by Horner's rule
-            value = (value + Q[q, d, j]) * theta
+        for d in range(degree - 1, -1, -1):
             slope = slope * theta + (d + 1) * Q[q, d, j]
-        path.x[j] = path.s[q, j] + value
         path.xdot[j] = slope / H
     return along
 
