@@ -73,6 +73,11 @@ def same_rows(a: pd.DataFrame, b: pd.DataFrame) -> None:
     (lambda t: t.replace("fault_duration = 3.0", "fault_duration = 1e-300"), "fault_duration"),
     (lambda t: "trajectory = 3.0\n" + t, "trajectory"),
     (lambda t: t.replace("duration = 8.0", "duration = 1e9"), "duration / dt"),
+    (lambda t: t.replace("calibration_runs = 4", "calibration_runs = 4\nlayer_gain = -200"),
+     "layer_gain"),
+    (lambda t: t.replace("calibration_runs = 4",
+                         "calibration_runs = 4\nlayer_gain = 200\nsigma = 0.01"),
+     "both sigma and layer_gain"),
 ])
 def test_malformed_campaign_is_rejected_before_any_run(tmp_path, campaign_file, mutate, key):
     campaign_file.write_text(mutate(campaign_file.read_text()))
@@ -83,6 +88,33 @@ def test_malformed_campaign_is_rejected_before_any_run(tmp_path, campaign_file, 
     _, stderr = done.communicate(timeout=120)
     assert done.returncode == 2 and key in stderr
     assert not (out / "chunks").exists()
+
+
+def test_the_layer_gain_sets_each_observers_boundary_layer_and_step(campaign_file):
+    """``[detector] layer_gain``: every SMO of the campaign's scheme gets ``sigma = rho /
+    layer_gain``, and its RK4 step (set by the layer's mode) grows as the gain falls."""
+    from smofdi.campaigns.context import context
+    from smofdi.campaigns.summary import conditions
+    from smofdi.detection.scheme import LAYER_GAIN, build_scheme
+
+    default = load_campaign(campaign_file)
+    campaign_file.write_text(campaign_file.read_text().replace(
+        "calibration_runs = 4", "calibration_runs = 4\nlayer_gain = 200.0"))
+    wide = load_campaign(campaign_file)
+    assert wide.layer_gain == 200.0 and default.layer_gain is None
+    assert wide.digest() != default.digest()
+    assert "rho / 200 1/s" in conditions(wide)["boundary_layer"]
+    assert f"rho / {LAYER_GAIN:g} 1/s" in conditions(default)["boundary_layer"]
+    narrow_scheme = context(default).scheme
+    scheme = context(wide).scheme
+    for narrow, design in zip(narrow_scheme.observers(), scheme.observers(), strict=True):
+        assert design.sigma == pytest.approx(design.rho / 200.0, rel=1e-12)
+        assert narrow.sigma == pytest.approx(narrow.rho / LAYER_GAIN, rel=1e-12)
+        # the layer's mode -rho / sigma (times P2's scale) sets the step: 2.5x the gain,
+        # a little less than 2.5x the step (the sliding error's own l_v adds to the mode)
+        assert 2.3 < design.max_step() / narrow.max_step() <= 2.5 + 1e-12
+    with pytest.raises(ValueError, match="not both"):
+        build_scheme(context(default).loop.linear, sigma=0.01, layer_gain=200.0)
 
 
 def test_draws_depend_only_on_seed_and_run(campaign_file):

@@ -380,6 +380,9 @@ def build_parser() -> argparse.ArgumentParser:
     design_parser.add_argument("--sigma", type=_positive_float, default=None,
                                help="boundary layer of eq. (11) (default: 0.001 for one "
                                     "observer, rho / 500 for the scheme's)")
+    design_parser.add_argument("--layer-gain", type=_positive_float, default=None,
+                               help="[1/s] the boundary layer as sigma = rho / LAYER_GAIN "
+                                    "instead of --sigma (the scheme's default: 500)")
     design_parser.add_argument("--rho", type=_positive_float,
                                help="switching gain of one observer (default eq. 24)")
     report_parser = _parser(
@@ -591,7 +594,7 @@ def _design_scheme(args: argparse.Namespace, A, B, C, D, name: str) -> int:
         raise ValueError("--rho sets the gain of one observer: give --unknown-input too "
                          "(the scheme sizes each observer's rho by eq. (24))")
     scheme = build_scheme(SimpleNamespace(A=A, B=B, C=C, D=D), sigma=args.sigma,
-                          solver=args.solver)
+                          layer_gain=args.layer_gain, solver=args.solver)
     chosen = scheme.detector.unknown_input
     try:
         design_smo(A, B, C, D, unknown_input="actuators", solver=args.solver)
@@ -663,11 +666,13 @@ def _design(args: argparse.Namespace) -> int:
     from .design.smo import design_smo
 
     A, B, C, D, name = _design_system(args.system)
+    if args.sigma is not None and args.layer_gain is not None:
+        raise ValueError("give the boundary layer as --sigma or as --layer-gain, not both")
     if args.unknown_input is None:
         return _design_scheme(args, A, B, C, D, name)
     design = design_smo(A, B, C, D, unknown_input=args.unknown_input,
                         sigma=0.001 if args.sigma is None else args.sigma,
-                        rho=args.rho, solver=args.solver)
+                        layer_gain=args.layer_gain, rho=args.rho, solver=args.solver)
     payload = {"system": name, **design.to_dict()}
     text = "\n\n".join([
         f"sliding mode observer for {name!r}, unknown input: {design.unknown_input.describe()}",

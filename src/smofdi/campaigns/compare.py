@@ -55,7 +55,8 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
                          f"smofdi campaign")
     loop = closed_loop(HSVModel.build(config.vehicle, config.aero))
     detectors = build_detectors(loop.linear, config.sigma, baselines, sensors=config.sensors,
-                                position_limit=loop.position_limit)
+                                position_limit=loop.position_limit,
+                                layer_gain=config.layer_gain)
     nominal = loop.simulator(observers=_all_observers(detectors))
     # every detector calibrated on the same fault-free flights, drawn like the campaign's
     # own (dispersions, sensors) with other noise seeds

@@ -5,7 +5,10 @@ Validated on load, before any run starts; every error names the key::
     [campaign]      name, seed, runs, duration, dt, maneuver, chunk_size, ftc (true: each
                     faulty run also flown with fault-tolerant control, smofdi.ftc)
     [model]         aero, vehicle (optional)
-    [detector]      calibration_runs, false_alarm_rate, margin, sigma
+    [detector]      calibration_runs, false_alarm_rate, margin, sigma or layer_gain (the
+                    SMOs' boundary layer: sigma in output units, or sigma = rho /
+                    layer_gain; default layer_gain 500 1/s), multiple_faults,
+                    known_nonlinearity
     [faults]        kinds (stuck, ploe, bias, hardover), actuators, stuck_values,
                     ploe_effectiveness, bias_values, hardover_directions (+1, -1),
                     onset = [a, b] (uniform) or a list, fault_duration, fault_free_fraction
@@ -58,7 +61,8 @@ class CampaignConfig:
     calibration_runs: int = 40
     false_alarm_rate: float = 0.01
     margin: float = 2.0
-    sigma: float | None = None  # None: rho / LAYER_GAIN (smofdi.detection.scheme)
+    sigma: float | None = None  # None: rho / layer_gain
+    layer_gain: float | None = None  # [1/s] None: LAYER_GAIN (smofdi.detection.scheme)
     multiple_faults: bool = False  # pair observers in the bank (a second fault)
     # the observers take the plant's known nonlinearity (None: with multiple_faults)
     known_nonlinearity: bool | None = None
@@ -111,8 +115,9 @@ class CampaignConfig:
         payload = asdict(self)
         payload.pop("source")
         payload.pop("runs")
-        if payload["known_nonlinearity"] is None:  # the digests from before the option
-            payload.pop("known_nonlinearity")
+        for option in ("known_nonlinearity", "layer_gain"):  # the digests from before
+            if payload[option] is None:
+                payload.pop(option)
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:16]
 
     def to_dict(self) -> dict:
@@ -196,8 +201,8 @@ def _model_table(model: dict, source: str) -> dict:
 
 def _detector_table(det: dict, source: str) -> dict:
     check_keys(det, f"{source} [detector]", set(),
-               {"calibration_runs", "false_alarm_rate", "margin", "sigma", "multiple_faults",
-                "known_nonlinearity"})
+               {"calibration_runs", "false_alarm_rate", "margin", "sigma", "layer_gain",
+                "multiple_faults", "known_nonlinearity"})
     kw: dict = {}
     if "calibration_runs" in det:
         kw["calibration_runs"] = _integer(det["calibration_runs"], "[detector] calibration_runs", 2)
@@ -206,9 +211,13 @@ def _detector_table(det: dict, source: str) -> dict:
         if not 0 <= rate < 1:
             raise ConfigError("[detector] false_alarm_rate must lie in [0, 1)")
         kw["false_alarm_rate"] = rate
-    for key in ("margin", "sigma"):
+    for key in ("margin", "sigma", "layer_gain"):
         if key in det:
             kw[key] = require_number(det[key], f"[detector] {key}", positive=True)
+    if "sigma" in det and "layer_gain" in det:
+        raise ConfigError("[detector] gives both sigma and layer_gain: keep one (sigma, the "
+                          "boundary layer in output units for every observer, or layer_gain "
+                          "[1/s], sigma = rho / layer_gain for each)")
     _flag(det, "multiple_faults", "[detector]",
           "pair observers in the bank, to isolate a second fault", kw)
     _flag(det, "known_nonlinearity", "[detector]",

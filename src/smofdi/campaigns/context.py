@@ -62,8 +62,8 @@ def _stepped_design(config: CampaignConfig) -> CampaignContext:
         config.sensors.check(p, config.duration)
     except ValueError as exc:
         raise ConfigError(f"[sensors] {exc} ({plant.name} has {p} outputs)") from None
-    scheme = build_scheme(loop.linear, sigma=config.sigma, sensors=config.sensors,
-                          position_limit=loop.position_limit,
+    scheme = build_scheme(loop.linear, sigma=config.sigma, layer_gain=config.layer_gain,
+                          sensors=config.sensors, position_limit=loop.position_limit,
                           multiple_faults=config.multiple_faults,
                           known_nonlinearity=False)  # the observers know the linearisation
     return CampaignContext(loop, scheme, scheme.simulator_for(loop))
@@ -87,9 +87,11 @@ def _design(config: CampaignConfig) -> CampaignContext:
             scheme = scheduled_scheme_for(
                 model, config.trajectory, config.duration, sensors=config.sensors,
                 multiple_faults=config.multiple_faults, mach_offset=config.mach_offset,
-                altitude_offset=config.altitude_offset, sigma=config.sigma)
+                altitude_offset=config.altitude_offset, sigma=config.sigma,
+                layer_gain=config.layer_gain)
         else:
-            scheme = build_scheme(loop.linear, sigma=config.sigma, sensors=config.sensors,
+            scheme = build_scheme(loop.linear, sigma=config.sigma,
+                                  layer_gain=config.layer_gain, sensors=config.sensors,
                                   position_limit=loop.position_limit,
                                   multiple_faults=config.multiple_faults,
                                   known_nonlinearity=config.known_nonlinearity)

@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 
 from ..datafiles import json_text
+from ..detection.scheme import LAYER_GAIN
 from ..reporting.statistics import bootstrap_median, wilson
 from .explain import group_notes
 from .store import flag
@@ -244,6 +245,16 @@ def summarise_campaign(frame: pd.DataFrame, maneuver: str = "none", seed: int = 
     }
 
 
+def _boundary_layer(config) -> str:
+    """The SMOs' boundary layer of eq. (11) in words."""
+    words = (f"sigma = {config.sigma:g} for every SMO" if config.sigma is not None
+             else f"sigma = rho / {config.layer_gain or LAYER_GAIN:g} 1/s for each SMO")
+    sensors = config.sensors
+    if sensors is not None and sensors.discrete:
+        words += f", or the chatter-free layer of the {sensors.frame_rate:g} Hz frame where wider"
+    return words
+
+
 def conditions(config) -> dict:
     """Under which conditions a campaign ran, for ``summary.json``."""
     sensors = config.sensors
@@ -258,6 +269,7 @@ def conditions(config) -> dict:
                              "altitude_offset": list(config.altitude_offset)}),
         "scheme": "scheduled over the envelope grid (TS-fuzzy SMO bank)"
         if config.scheduled else "designed at the model's flight condition",
+        "boundary_layer": _boundary_layer(config),
         "fault_tolerant_control": "every faulty run flown with and without it"
         if config.ftc else "none"}
 

@@ -845,7 +845,8 @@ def _choose_detector_input(A, B, C, D) -> str:
     return first
 
 
-def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = None,
+def build_scheme(linear, *, sigma: float | None = None, layer_gain: float | None = None,
+                 bounds: dict | None = None,
                  settings: DetectorSettings | None = None, detector_input: str | None = None,
                  solver: str | None = None, decay_rate: float | str | None = "auto",
                  pole_radius: float = 20.0, sensors=None,
@@ -860,7 +861,11 @@ def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = No
     Each observer's ``tau`` of eq. (24) is :func:`fault_bound` of its unknown inputs and the
     surfaces' ``position_limit`` [rad] (give ``bounds={"tau": ...}`` to override), so that
     its injection holds the sliding motion for any fault the surfaces can make; its boundary
-    layer is ``sigma = rho / LAYER_GAIN`` (or the ``sigma`` given, in output units).
+    layer is ``sigma = rho / layer_gain`` (default :data:`LAYER_GAIN`), or the ``sigma``
+    given, in output units, for every observer (not both). A smaller ``layer_gain`` widens
+    the layer and lengthens the continuous-time observers' integration step in proportion
+    (:func:`~smofdi.observers.step_limit`): faster campaigns, later detections and a
+    larger lag of the reconstruction (``benchmarks/layer_gain.py`` measures the trade).
     ``decay_rate`` bounds the sliding motion's decay from below (``None``: the rule of
     :func:`~smofdi.design.smo.design_smo`). ``"auto"``, the default: with ideal sensors
     :data:`IDEAL_DECAY` = 2 rad/s, which brings an initial error of 0.005 rad in the
@@ -902,8 +907,12 @@ def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = No
     given = {**DETECTOR_BOUNDS, **(bounds or {})}
     options = {"solver": solver, "decay_rate": decay_rate, "pole_radius": pole_radius,
                "frame_rate": rate}
+    if sigma is not None and layer_gain is not None:
+        raise ValueError(f"give the boundary layer as sigma ({sigma}, output units, every "
+                         f"observer) or as layer_gain ({layer_gain} 1/s, sigma = rho / "
+                         f"layer_gain for each), not both")
     if sigma is None:
-        options["layer_gain"] = LAYER_GAIN
+        options["layer_gain"] = LAYER_GAIN if layer_gain is None else layer_gain
     else:
         options["sigma"] = sigma
 
@@ -944,15 +953,18 @@ def build_scheme(linear, *, sigma: float | None = None, bounds: dict | None = No
 
 
 def build_detectors(linear, sigma: float | None = None, baselines: dict | None = None,
-                    sensors=None, position_limit: float = DEFAULT_POSITION_LIMIT) -> dict:
+                    sensors=None, position_limit: float = DEFAULT_POSITION_LIMIT,
+                    layer_gain: float | None = None) -> dict:
     """``{name: detector}`` for the linear design model ``linear``: the SMO scheme and the
     three baselines of :mod:`smofdi.design.baselines` (override any of the baselines by
     passing ``baselines={"luenberger": observer, ...}``). With noisy ``sensors`` the Kalman
     filter is designed for their noise (per-sample variance ``std^2`` at frame ``T`` is the
     intensity ``std^2 T`` of continuous white noise) and every detector evaluates its
-    residual as :func:`for_sensors` says."""
+    residual as :func:`for_sensors` says. ``sigma`` or ``layer_gain``: the SMOs' boundary
+    layer, as :func:`build_scheme` takes it."""
     lin = linear
-    scheme = build_scheme(lin, sigma=sigma, sensors=sensors, position_limit=position_limit)
+    scheme = build_scheme(lin, sigma=sigma, layer_gain=layer_gain, sensors=sensors,
+                          position_limit=position_limit)
     measurement = 1e-6
     if _noisy(sensors):
         std = np.broadcast_to(np.asarray(sensors.noise_std, float), (lin.C.shape[0],))
