@@ -1,6 +1,7 @@
 """Faults of eqs. (5)-(7), LQR, and the closed-loop simulation engine."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -294,6 +295,43 @@ def test_observers_integrated_along_the_plants_path_keep_the_joint_runs_accuracy
     diverged = open_loop.run(Scenario(duration=60.0, dt=0.01, initial_state=PERTURBED))
     assert diverged.status is Status.DIVERGED and 0.0 < diverged.t_end < 60.0
     assert diverged.t[-1] <= diverged.t_end and np.all(np.isfinite(diverged.x))
+
+
+def test_a_run_without_state_estimates_records_every_other_signal_bit_for_bit(loop):
+    """``Scenario(record_estimates=False)``: the observers' ``xhat`` is neither computed nor
+    kept (shape ``(T, 0)``), and every other recorded signal is the run with estimates to
+    the last bit, continuous-time observers along the plant's path and discrete-time ones
+    by frames alike; what needs the estimates says so."""
+    from smofdi.detection.scheme import build_scheme
+    from smofdi.ftc import FaultTolerantLoop
+    from smofdi.plots import plot_states
+
+    simulator = loop.simulator(observers=build_scheme(loop.linear).observers())
+    sensors = Sensors(noise_std=(2e-4, 2e-4, 2e-4, 1e-3), frame_rate=100.0)
+    framed = loop.simulator(observers=build_scheme(loop.linear, sensors=sensors).observers())
+    for runner, extra in ((simulator, {}), (framed, {"sensors": sensors, "seed": 4})):
+        scenario = Scenario(duration=6.0, dt=0.01, initial_state=PERTURBED,
+                            faults=(Stuck(2, 3.0, 5.0, value=0.006),), **extra)
+        full = runner.run(scenario)
+        lean = runner.run(replace(scenario, record_estimates=False))
+        for name in ("t", "x", "y", "u_c", "u"):
+            np.testing.assert_array_equal(getattr(lean, name), getattr(full, name))
+        assert set(lean.observers) == set(full.observers)
+        for name, observer in full.observers.items():
+            assert observer.xhat.shape[1] == 6 and np.any(observer.xhat != 0)
+            assert lean.observers[name].xhat.shape == (full.t.size, 0)
+            np.testing.assert_array_equal(lean.observers[name].nu, observer.nu)
+            np.testing.assert_array_equal(lean.observers[name].e_y, observer.e_y)
+        assert not any(".xhat_" in c for c in lean.to_dataframe().columns)
+    with pytest.raises(ValueError, match="record_estimates=True"):
+        plot_states(lean)
+    scheme = build_scheme(loop.linear)
+    tolerant = FaultTolerantLoop.of(scheme, loop.simulator(observers=scheme.observers()),
+                                    loop.linear, lqr=loop.lqr)
+    with pytest.raises(ValueError, match="record_estimates=True"):
+        tolerant.run(Scenario(duration=6.0, record_estimates=False))
+    with pytest.raises(ValueError, match="record_estimates must be True or False"):
+        Scenario(record_estimates="no")
 
 
 def test_dop853_run_that_blows_up_returns_diverged(loop):

@@ -533,6 +533,10 @@ class FaultTolerantLoop:
         if getattr(scenario, "trajectory", None) is not None:
             raise ValueError("fault-tolerant control reconfigures the loop at its design "
                              "point: run the scenario without a trajectory")
+        if not getattr(scenario, "record_estimates", True):
+            raise ValueError("fault-tolerant control starts its reconfiguration from the "
+                             "detector's state estimate: run the scenario with "
+                             "record_estimates=True")
         nominal = self.simulator.run(scenario)
         nominal_diagnosis = self.scheme.diagnose(nominal)
         if not nominal_diagnosis.detected:

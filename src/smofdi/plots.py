@@ -68,6 +68,9 @@ def plot_states(result, ax=None, title=None, detection_time=None, observers=None
         names = list(result.observers)[:1] if observers is None else list(observers)
         for k, name in enumerate(names):
             obs = result.observers[name]
+            if obs.xhat.shape[1] == 0:
+                raise ValueError(f"the run did not record {name}'s state estimate: run its "
+                                 f"scenario with record_estimates=True to plot it")
             axis.plot(result.t, np.degrees(obs.xhat[:, j]), linestyle=_ESTIMATE_STYLES[k % 4],
                       label=f"{name} estimate")
         _shade_faults(axis, result)
@@ -180,6 +183,8 @@ def figure_plant_run(result, diagnosis, path, title=None, units=None):
     fig = plt.figure(figsize=(11, 1.9 * rows + 0.8))
     grid = fig.add_gridspec(rows, 2)
     estimate = next(iter(result.observers.values())).xhat if result.observers else None
+    if estimate is not None and estimate.shape[1] == 0:  # not recorded
+        estimate = None
     for j, name in enumerate(result.state_names):
         ax = fig.add_subplot(grid[j // 2, j % 2])
         scale, unit = (np.degrees(1.0), units[j].replace("rad", "deg")) \

@@ -69,7 +69,7 @@ def compare(config: CampaignConfig, out: str | Path | None = None, *, runs: int 
 
     def one(run: int) -> list[dict]:
         spec = draw_run(config, run)
-        scenario = scenario_for(config, spec)
+        scenario = scenario_for(config, spec, estimates=False)  # the rows read no estimate
         result = simulator_for(spec, nominal).run(scenario)
         rows = []
         for name, detector in detectors.items():

@@ -65,9 +65,12 @@ def calibration_draws(config: CampaignConfig) -> list[dict]:
             for i in range(config.calibration_runs)]
 
 
-def scenario_for(config: CampaignConfig, spec: dict, channels: int = 1) -> Scenario:
+def scenario_for(config: CampaignConfig, spec: dict, channels: int = 1,
+                 estimates: bool = True) -> Scenario:
     """The scenario of a drawn run; ``channels`` the uncertainty channels of a stepped
-    plant's design (it flies with its own disturbances, none of the scenario's)."""
+    plant's design (it flies with its own disturbances, none of the scenario's);
+    ``estimates``: the observers' state estimates recorded (a row needs only what the
+    diagnosis reads, a figure of the run needs them)."""
     faults = []
     second = spec.get("kind2", "none") not in (None, "none")
     for suffix in ("", "2") if second else ("",):
@@ -96,7 +99,8 @@ def scenario_for(config: CampaignConfig, spec: dict, channels: int = 1) -> Scena
                     uncertainty=Uncertainty.none(channels) if config.stepped else
                     Uncertainty((spec["eta_amplitude"],), (1.0,), (0.0,)),
                     sensors=config.sensors, seed=spec["noise_seed"],
-                    maneuver=config.maneuver, record_every=1, label=f"run {spec['run']}")
+                    maneuver=config.maneuver, record_every=1, label=f"run {spec['run']}",
+                    record_estimates=estimates)
 
 
 def simulator_for(spec: dict, nominal: Simulator) -> Simulator:

@@ -79,13 +79,15 @@ def ftc_columns(tolerant: FaultTolerantLoop, outcome, faults) -> dict:
     }
 
 
-def fly(config: CampaignConfig, threshold: Threshold, spec: dict):
+def fly(config: CampaignConfig, threshold: Threshold, spec: dict, estimates: bool = True):
     """``(scenario, result, diagnosis, ftc)`` of one drawn run, flown as the campaign flies
     it; ``ftc`` the fault-tolerant run's columns (empty without ``ftc = true``). A report
-    re-flies a stored run with it."""
+    re-flies a stored run with it. ``estimates`` false: the observers' state estimates are
+    not recorded (a row does not read them), unless fault-tolerant control needs them."""
     shared = context(config, threshold)
     scheme = shared.scheme
-    scenario = scenario_for(config, spec, shared.simulator.packed.h)
+    scenario = scenario_for(config, spec, shared.simulator.packed.h,
+                            estimates=estimates or config.ftc)
     simulator = simulator_for(spec, shared.simulator)
     if not config.ftc:
         result = simulator.run(scenario)
@@ -102,7 +104,7 @@ def run_one(config: CampaignConfig, threshold: Threshold, spec: dict) -> dict:
     scheme = shared.scheme
     row = dict(spec)
     try:
-        scenario, result, diagnosis, ftc = fly(config, threshold, spec)
+        scenario, result, diagnosis, ftc = fly(config, threshold, spec, estimates=False)
         row.update(ftc)
         states = getattr(shared.loop.model, "attitude_states", ATTITUDE_STATES)
         if set(states) <= set(result.state_names):

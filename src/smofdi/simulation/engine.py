@@ -434,8 +434,9 @@ class ClosedLoopRunner(BatchRunner):
                  and loop.ftc is None)
         path = self.plant_path(scenario, plant, loop, record, s0, exogenous) if apart else None
         no = len(pk.forms)
-        bufs = _buffers(pk, plant, no, s0.size, method)
-        out = outputs(t_out.size, pk.n, pk.m, pk.p, no)
+        estimates = scenario.record_estimates
+        bufs = _buffers(pk, plant, no, s0.size, method, estimates)
+        out = outputs(t_out.size, pk.n, pk.m, pk.p, no, estimates)
         status, recorded, t_end = _integrate(
             (plant, loop, record, pk.actuators, bank, frames, path, grid,
              method_record(scenario.method), bufs, out))
@@ -693,17 +694,19 @@ def _no_outputs(n: int, m: int, p: int):
     return outputs(0, n, m, p, 0)
 
 
-def _buffers(pk: PackedLoop, plant, observers: int, ns: int, method: Tableau):
+def _buffers(pk: PackedLoop, plant, observers: int, ns: int, method: Tableau,
+             estimates: bool = True):
     """This thread's loop buffers for these sizes and plant kind (the loop overwrites them
     each run)."""
     cache = getattr(_THREAD, "buffers", None)
     if cache is None:
         cache = _THREAD.buffers = {}
     key = (type(plant), type(pk.plant), pk.n, pk.m, pk.p, pk.h, observers, ns,
-           method.A.shape[0], method.P.shape[1])
+           method.A.shape[0], method.P.shape[1], estimates)
     if key not in cache:
         cache[key] = buffers(pk.n, pk.m, pk.p, pk.h, observers, ns, method.A.shape[0],
-                             method.P.shape[1], plant_scratch(plant), plant_scratch(pk.plant))
+                             method.P.shape[1], plant_scratch(plant), plant_scratch(pk.plant),
+                             estimates)
     return cache[key]
 
 

@@ -120,8 +120,8 @@ class ExternalLoop(ClosedLoopRunner):
                                 reference_record(scenario.maneuver, pk.state_names),
                                 uncertainty_record(scenario.uncertainty), exo)
         no = len(pk.forms)
-        bufs = _buffers(pk, pk.plant, no, n, tableau("rk4"))
-        out = outputs(t_out.size, n, m, pk.p, no)
+        bufs = _buffers(pk, pk.plant, no, n, tableau("rk4"), scenario.record_estimates)
+        out = outputs(t_out.size, n, m, pk.p, no, scenario.record_estimates)
         period = scenario.sensors.period
         steps = max(1, math.ceil(period / plant.dt - 1e-9))
         plant.set_dt(period / steps)

@@ -385,31 +385,39 @@ class Buffers(NamedTuple):
     ds: np.ndarray
 
 
-def signals(n: int, m: int, p: int, observers: int) -> Signals:
+def signals(n: int, m: int, p: int, observers: int, estimates: bool = True) -> Signals:
+    """``estimates`` false: ``xhat`` of no columns, which the loop then neither computes
+    nor records."""
     e = np.empty
-    return Signals(e(m), e(m), e(p), e((observers, n)), e((observers, p)), e((observers, p)))
+    return Signals(e(m), e(m), e(p), e((observers, n if estimates else 0)),
+                   e((observers, p)), e((observers, p)))
 
 
 def buffers(n: int, m: int, p: int, h: int, observers: int, ns: int, stages: int,
-            degree: int, plant_scratch: tuple, nominal_scratch: tuple) -> Buffers:
+            degree: int, plant_scratch: tuple, nominal_scratch: tuple, estimates: bool = True
+            ) -> Buffers:
     """Every scratch array of a run with ``n`` states, ``m`` inputs, ``p`` outputs, ``h``
     uncertainty channels, ``observers`` observers, an integrated state of size ``ns``, a
     tableau of ``stages`` rows and dense-output ``degree`` (``plant_scratch`` the run's
-    plant's, ``nominal_scratch`` that of the observers' nominal plant). The kernels
+    plant's, ``nominal_scratch`` that of the observers' nominal plant; ``estimates``: the
+    observers' state estimates computed, see :func:`signals`). The kernels
     allocate nothing and run without numba's reference-counted runtime, whose atomic counts
     on every array view made the loop twice as slow (numba issue #2350)."""
     e = np.empty
     workspace = Workspace(e(n), e(n), e(m), e(m), e(m), e(m), e(p), e(h), e(p), e(p), e(p),
                           e(n), np.zeros(p), np.zeros(0), plant_scratch, e(n), e(m), e(n),
                           e((m, n)), e(n), nominal_scratch, e(ns + m + 2 * p))
-    return Buffers(workspace, signals(n, m, p, observers), signals(n, m, p, observers),
+    return Buffers(workspace, signals(n, m, p, observers, estimates),
+                   signals(n, m, p, observers, estimates),
                    e((stages, ns)), e((max(degree, 1), ns)), e(ns), e(ns), e(ns), e(ns))
 
 
-def outputs(count: int, n: int, m: int, p: int, observers: int) -> Outputs:
+def outputs(count: int, n: int, m: int, p: int, observers: int, estimates: bool = True
+            ) -> Outputs:
     e = np.empty
     return Outputs(e(count), e((count, n)), e((count, m)), e((count, m)), e((count, p)),
-                   e((count, observers, n)), e((count, observers, p)), e((count, observers, p)))
+                   e((count, observers, n if estimates else 0)), e((count, observers, p)),
+                   e((count, observers, p)))
 
 
 def no_exogenous(inputs: int) -> ExogenousRecord:

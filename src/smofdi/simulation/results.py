@@ -25,7 +25,8 @@ class ObserverResult:
 
     Attributes
     ----------
-    xhat : (T, n)  state estimate
+    xhat : (T, n)  state estimate; ``(T, 0)`` where the scenario did not record it
+        (``Scenario.record_estimates``)
     e_y : (T, p)  output error ``y - C xhat``
     nu : (T, p)  injection of eq. (11) (zeros for observers without one)
     fault_estimate : (T, q) or None  ``g_hat = W nu``
@@ -107,7 +108,7 @@ class SimulationResult:
         for k in range(self.fault_active.shape[1]):
             columns[f"fault_{k + 1}_active"] = self.fault_active[:, k]
         for name, obs in self.observers.items():
-            for j, state in enumerate(states):
+            for j, state in enumerate(states[:obs.xhat.shape[1]]):  # none where not recorded
                 columns[f"{name}.xhat_{state}"] = obs.xhat[:, j]
             for j in range(obs.e_y.shape[1]):
                 columns[f"{name}.e_y_{j + 1}"] = obs.e_y[:, j]
