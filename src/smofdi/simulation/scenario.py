@@ -220,9 +220,10 @@ class Scenario:
         (``None``: uniform steps between breakpoints)
     step_growth : float  the ratio of consecutive graded steps, more than 1 (1.2)
     record_estimates : bool  record each observer's state estimate ``xhat`` (default); with
-        ``False`` it is neither computed nor kept (``xhat`` of shape ``(T, 0)``), the output
-        errors and injections, which detection reads, are: a campaign's runs without
-        fault-tolerant control, 5-8 % faster
+        ``False`` the engine neither computes nor keeps it (``xhat`` of shape ``(T, 0)``),
+        and records the output errors and injections, which detection reads, as before: a
+        campaign's runs without fault-tolerant control, their simulation 5-8 % faster (the
+        Radau reference run records the estimates always)
     """
 
     duration: float = 20.0
