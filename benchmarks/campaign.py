@@ -36,6 +36,16 @@ def timed_campaign(config, runs, **kwargs) -> float:
     return seconds
 
 
+def cost_round(config, runs: int, workers: int) -> tuple[float, float, float]:
+    """One round: ``(seconds, fixed, per_run)`` from campaigns of ``runs`` and ``4 runs``
+    runs on ``workers`` local workers, ``t(N) = fixed + N per_run`` (``seconds`` the
+    shorter campaign's)."""
+    short = timed_campaign(config, runs, workers=workers)
+    long = timed_campaign(config, 4 * runs, workers=workers)
+    per_run = (long - short) / (3 * runs)
+    return short, short - runs * per_run, per_run
+
+
 def throughput(config, runs: int, rounds: int) -> dict:
     """Runs/s on 1 and 2 local workers: both warmed up, then alternating rounds (the VM's two
     cores are noisy); medians and each round's ratio. Each round also times a campaign of
@@ -47,11 +57,9 @@ def throughput(config, runs: int, rounds: int) -> dict:
     fits = {1: [], 2: []}
     for _ in range(rounds):
         for workers in (1, 2):
-            short = timed_campaign(config, runs, workers=workers)
-            long = timed_campaign(config, 4 * runs, workers=workers)
+            short, fixed, per_run = cost_round(config, runs, workers)
             measured[workers].append(runs / short)
-            per_run = (long - short) / (3 * runs)
-            fits[workers].append((short - runs * per_run, per_run))
+            fits[workers].append((fixed, per_run))
     out = {f"throughput_{w}_local": statistics.median(v) for w, v in measured.items()}
     out["scaling_1_to_2"] = out["throughput_2_local"] / out["throughput_1_local"]
     out["throughput_2_local_rounds"] = measured[2]

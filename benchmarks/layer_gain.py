@@ -27,19 +27,10 @@ import tempfile
 import time
 from dataclasses import replace
 
+from campaign import cost_round, timed_campaign  # benchmarks/campaign.py
 from smofdi.campaigns import load_campaign, run_campaign, summarise_campaign
 from smofdi.campaigns.context import context, prepare
 from smofdi.detection.scheme import LAYER_GAIN
-
-
-def campaign(config, runs: int):
-    """``(seconds, rows)`` of a campaign of ``runs`` runs on 2 local workers."""
-    with tempfile.TemporaryDirectory() as out:
-        start = time.perf_counter()
-        frame = run_campaign(config, out, runs=runs, workers=2, progress=False)
-        seconds = time.perf_counter() - start
-    assert len(frame) == runs
-    return seconds, frame
 
 
 def figures(frame, maneuver: str) -> dict:
@@ -77,13 +68,11 @@ def main() -> None:
                          "observer_step_s": min(config.dt, shared.simulator.max_step),
                          "sigma_over_rho": [d.sigma / d.rho for d in designs],
                          "fits": []}
-        campaign(config, config.chunk_size)  # warm: the workers' first runs
+        timed_campaign(config, config.chunk_size, workers=2)  # warm: the workers' first runs
     for _ in range(args.rounds):
         for gain in gains:
-            short, _ = campaign(configs[gain], args.runs)
-            long, _ = campaign(configs[gain], 4 * args.runs)
-            per_run = (long - short) / (3 * args.runs)
-            results[gain]["fits"].append((short - args.runs * per_run, per_run))
+            _, fixed, per_run = cost_round(configs[gain], args.runs, 2)
+            results[gain]["fits"].append((fixed, per_run))
     reference = None
     out = {"campaign": "paper", "runs_measured": args.runs, "rounds": args.rounds,
            "cpu_count": os.cpu_count(), "gains": {}}
@@ -96,9 +85,11 @@ def main() -> None:
                                             + 10_000 * entry["per_run_2_local_s"])
         reference = reference or entry["per_run_2_local_s"]
         entry["speedup_per_run"] = reference / entry["per_run_2_local_s"]
-        seconds, frame = campaign(replace(configs[gain], runs=args.accuracy_runs),
-                                  args.accuracy_runs)
-        entry["accuracy_campaign_s"] = seconds
+        with tempfile.TemporaryDirectory() as folder:
+            start = time.perf_counter()
+            frame = run_campaign(configs[gain], folder, runs=args.accuracy_runs, workers=2,
+                                 progress=False)
+            entry["accuracy_campaign_s"] = time.perf_counter() - start
         entry.update(figures(frame, configs[gain].maneuver))
         out["gains"][f"{gain:g}"] = entry
     print(json.dumps(out, indent=2))

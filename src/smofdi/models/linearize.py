@@ -14,7 +14,7 @@ import numpy as np
 
 from ..validation import as_matrix
 
-__all__ = ["LinearModel", "linearize", "complex_step_jacobian"]
+__all__ = ["LinearModel", "linearize", "complex_step_jacobian", "central_difference_jacobian"]
 
 
 @dataclass(frozen=True)
@@ -72,6 +72,20 @@ def complex_step_jacobian(function, point: np.ndarray, step: float = 1e-30) -> n
         shifted = point.astype(complex)
         shifted[j] += 1j * step
         columns.append(np.asarray(function(shifted)).imag / step)
+    return np.column_stack(columns)
+
+
+def central_difference_jacobian(function, point: np.ndarray, relative: float = 1e-6
+                                ) -> np.ndarray:
+    """Jacobian of ``function`` at ``point`` by central differences, the step of column
+    ``j`` ``relative * max(1, |point_j|)``: for functions that take no complex input (a
+    compiled right-hand side, a model read from a file)."""
+    point = np.asarray(point, float)
+    columns = []
+    for j in range(point.size):
+        e = np.zeros(point.size)
+        e[j] = relative * max(1.0, abs(point[j]))
+        columns.append((function(point + e) - function(point - e)) / (2 * e[j]))
     return np.column_stack(columns)
 
 

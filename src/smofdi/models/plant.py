@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
-from .linearize import LinearModel
+from .linearize import LinearModel, central_difference_jacobian
 from .trim import TrimPoint, TrimSpec
 
 __all__ = ["ContinuousPlant", "load_plant", "DEFAULT_LIMIT"]
@@ -99,17 +99,8 @@ class ContinuousPlant:
         arguments, the model's attributes, or every state measured and no uncertainty."""
         point = point or self.trim()
         x0, u0 = point.x, point.u
-
-        def jacobian(f, z0):
-            columns = []
-            for j in range(z0.size):
-                e = np.zeros(z0.size)
-                e[j] = 1e-6 * max(1.0, abs(z0[j]))
-                columns.append((f(z0 + e) - f(z0 - e)) / (2 * e[j]))
-            return np.column_stack(columns)
-
-        A = jacobian(lambda x: self._derivative(0.0, x, u0), x0)
-        B = jacobian(lambda u: self._derivative(0.0, x0, u), u0)
+        A = central_difference_jacobian(lambda x: self._derivative(0.0, x, u0), x0)
+        B = central_difference_jacobian(lambda u: self._derivative(0.0, x0, u), u0)
         n = x0.size
         C = np.asarray(C if C is not None else getattr(self.model, "C", np.eye(n)), float)
         D = np.asarray(D if D is not None else getattr(self.model, "D", np.zeros((n, 0))), float)

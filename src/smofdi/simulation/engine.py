@@ -45,6 +45,7 @@ from ..models.hsv import (
     hsv_rhs_scaled,
     rhs_scratch,
 )
+from ..models.linearize import central_difference_jacobian
 from ..models.trim import TrimPoint
 from ..observers.discrete import discretise, layer_radius
 from ..observers.form import Observer, ObserverForm, step_limit
@@ -211,22 +212,12 @@ def plant_step(plant, x_op, u_op, K, actuators: ActuatorRecord) -> float:
     [-K/tau, -I/tau]]`` (``A, B`` a linear plant's, else by central differences of the
     plant's rates)."""
     scratch = plant_scratch(plant)
-    n, m = x_op.size, u_op.size
-
-    def jacobian(f, z, size):
-        columns = []
-        for j in range(size):
-            step = 1e-6 * max(1.0, abs(z[j]))
-            e = np.zeros(size)
-            e[j] = step
-            columns.append((f(z + e) - f(z - e)) / (2 * step))
-        return np.column_stack(columns)
-
+    m = u_op.size
     if isinstance(plant, LinearPlant):
         A, B = plant.A, plant.B
     else:
-        A = jacobian(lambda x: plant_rates(plant, scratch, x, u_op), x_op, n)
-        B = jacobian(lambda u: plant_rates(plant, scratch, x_op, u), u_op, m)
+        A = central_difference_jacobian(lambda x: plant_rates(plant, scratch, x, u_op), x_op)
+        B = central_difference_jacobian(lambda u: plant_rates(plant, scratch, x_op, u), u_op)
     tau = actuators.time_constant
     J = A - B @ K if tau <= 0 else np.block([[A, B], [-K / tau, -np.eye(m) / tau]])
     fastest = float(np.max(np.abs(np.linalg.eigvals(J))))
