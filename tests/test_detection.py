@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from smofdi.detection import (
     Threshold,
@@ -212,6 +214,80 @@ def test_a_drift_is_told_from_a_bias_and_a_stuck_surface():
     assert abs(e.rate - 0.004) <= 4 * e.rate_std
     flat = estimate_fault(0.003 + rng.normal(0.0, 2e-5, t.size), u, t)
     assert flat.kind == "bias" and flat.offset == pytest.approx(0.003, rel=0.01)
+
+
+def _exact_least_squares(X, y):
+    """The two-regressor least-squares solution and ``diag((X^T X)^-1)`` in exact rational
+    arithmetic on the floats given (the normal equations, solved without rounding)."""
+    from fractions import Fraction
+
+    rows = [[Fraction(float(v)) for v in row] for row in X]
+    ys = [Fraction(float(v)) for v in y]
+    a = sum(r[0] * r[0] for r in rows)
+    b = sum(r[0] * r[1] for r in rows)
+    c = sum(r[1] * r[1] for r in rows)
+    p = sum(r[0] * v for r, v in zip(rows, ys, strict=True))
+    q = sum(r[1] * v for r, v in zip(rows, ys, strict=True))
+    det = a * c - b * b
+    return (np.array([float((c * p - b * q) / det), float((a * q - b * p) / det)]),
+            np.array([float(c / det), float(a / det)]))
+
+
+@pytest.mark.parametrize("spread", [1.0, 1e-2, 1e-3, 1e-5])
+def test_the_two_regressor_fit_is_the_exact_least_squares_solution(spread):
+    """The closed-form fit of two weighted regressors (the drift's ``[1, t - t0]``, the free
+    fit's ``[u_l, 1]``) against the exact rational solution of the same floats, down to a
+    command that hardly moves (``[u_l, 1]`` with condition numbers from 1.4e2 to 1.4e7):
+    the parameters within ``10 cond(X) eps`` relative, as a backward-stable solver (numpy's
+    SVD) is; the inverse Gram diagonal too, which ``inv(X^T X)`` misses by up to
+    ``cond(X)^2 eps``; collinear columns are left to ``lstsq``."""
+    from smofdi.detection.estimation import _two_regressors
+
+    rng = np.random.default_rng(21)
+    n = 400
+    u = 0.01 + spread * 0.01 * np.sin(np.linspace(0.0, 9.0, n))
+    w = 1.0 / np.hypot(1e-4, 0.05 * rng.normal(0.0, 0.02, n))
+    X = np.column_stack([u, np.ones(n)]) * w[:, None]
+    y = (-0.7 * u + 0.003 + rng.normal(0.0, 1e-5, n)) * w
+    exact, gram = _exact_least_squares(X, y)
+    theta, inverse = _two_regressors(X, y)
+    bound = 10.0 * np.linalg.cond(X) * np.finfo(float).eps
+    assert np.all(np.abs(theta - exact) <= bound * np.abs(exact))
+    assert np.all(np.abs(inverse - gram) <= bound * gram)
+    svd = np.linalg.lstsq(X, y, rcond=None)[0]
+    assert np.all(np.abs(svd - exact) <= bound * np.abs(exact))  # the reference's own
+    assert _two_regressors(np.column_stack([u, 2.0 * u]), y) is None
+    assert _two_regressors(np.column_stack([np.zeros(n), u]), y) is None
+
+
+@given(st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=1, max_size=60))
+@settings(max_examples=200, deadline=None)
+def test_the_estimators_median_is_numpys_to_the_bit(values):
+    from smofdi.detection.estimation import _median
+
+    data = np.array(values)
+    assert _median(data) == float(np.median(data))
+    assert math.isnan(_median(np.append(data, np.nan)))
+
+
+def test_classifying_then_estimating_is_estimating():
+    """``estimate_fault`` is ``fault_parameters(classify_fault(...))``: a stuck surface with
+    a reconstruction to read its value from, a PLOE, and a window too short to read."""
+    from smofdi.detection.estimation import classify_fault, fault_parameters
+
+    rng = np.random.default_rng(5)
+    t = np.linspace(5.0, 6.0, 101)
+    u = 0.02 * np.sin(2.0 * np.pi * 1.1 * t)
+    for g, values in ((0.006 - u + rng.normal(0.0, 1e-4, t.size), 0.006 - u),
+                      (-0.6 * u + rng.normal(0.0, 1e-4, t.size), None),
+                      (np.zeros(2), None)):
+        uu, tt = u[:g.size], t[:g.size]
+        classified = classify_fault(g, uu, tt, before=0.0)
+        direct = estimate_fault(g, uu, tt, values=values, before=0.0)
+        assert classified.kind == direct.kind
+        assert fault_parameters(classified, values) == direct
+    assert estimate_fault(0.006 - u + rng.normal(0.0, 1e-4, t.size), u, t,
+                          values=0.006 - u).offset == pytest.approx(0.006, abs=1e-12)
 
 
 # ---------------------------------------------------------------- metrics

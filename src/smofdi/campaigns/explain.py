@@ -23,6 +23,7 @@ def least_visible_detected(frame: pd.DataFrame, actuator: int | None = None) -> 
     ``actuator`` when given): the campaign's own evidence of what its detector sees."""
     if "fault_signal_peak" not in frame:
         return None
+    frame = frame[["status", "kind", "actuator", "detected", "false_alarm", "fault_signal_peak"]]
     ok = frame[(frame.status == "completed") & (frame.kind != "none")]
     if actuator is not None:
         ok = ok[ok.actuator == actuator]

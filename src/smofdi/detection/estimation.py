@@ -31,10 +31,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["FaultEstimate", "estimate_fault", "ploe_extent", "EVIDENCE", "KINDS", "LOOKBACK",
+__all__ = ["Classified", "FaultEstimate", "estimate_fault", "classify_fault", "fault_parameters",
+           "ploe_extent", "EVIDENCE", "KINDS", "LOOKBACK",
            "RECONSTRUCTION_FLOOR", "RECONSTRUCTION_RELATIVE", "WHOLE_WINDOW_KINDS"]
 
 KINDS = ("stuck", "bias", "drift", "ploe")
@@ -131,8 +133,12 @@ def _fit(X: np.ndarray, y: np.ndarray, w: np.ndarray):
         residual = y - x * theta[0]
     else:
         X = X * w[:, None]
-        theta, *_ = np.linalg.lstsq(X, y, rcond=None)
-        gram_inverse = None
+        solved = _two_regressors(X, y) if k == 2 else None
+        if solved is None:  # more regressors, or two nearly collinear ones
+            theta, *_ = np.linalg.lstsq(X, y, rcond=None)
+            gram_inverse = None
+        else:
+            theta, gram_inverse = solved
         residual = y - X @ theta
     rss = float(residual @ residual)
     r1 = 0.0
@@ -149,6 +155,57 @@ def _fit(X: np.ndarray, y: np.ndarray, w: np.ndarray):
     return theta, std, math.sqrt(rss / max(n, 1))
 
 
+#: two weighted regressors whose second leaves less than this share of its norm beside the
+#: first are solved by ``numpy.linalg.lstsq`` (its rank decision) instead of in closed form
+COLLINEAR = 1e-8
+
+
+def _two_regressors(X: np.ndarray, y: np.ndarray):
+    """``theta`` of ``min ||y - X theta||`` for two columns, and the diagonal of
+    ``(X^T X)^-1``, from the QR factors of ``X = [a b]`` by Gram-Schmidt: ``r11 = ||a||``,
+    ``q1 = a / r11``, ``r12 = q1.b``, ``r22 = ||b - r12 q1||``; ``theta = R^-1 Q^T y``
+    refined once on its residual (which also undoes any error of ``r12``: ``R`` is
+    triangular), and ``diag((R^T R)^-1) = (1/r11^2 + r12^2 / (r11 r22)^2, 1/r22^2)``.
+    On the estimator's windows (a few hundred rows) a fraction of the cost of an SVD
+    (``numpy.linalg.lstsq``) and ``inv(X^T X)``, within ``10 cond(X) eps`` of the exact
+    solution as the SVD is, and its inverse Gram diagonal too, where ``inv(X^T X)`` loses
+    ``cond(X)^2 eps`` (tests/test_detection.py); ``None`` where the columns are (nearly)
+    collinear (:data:`COLLINEAR`)."""
+    a, b = X[:, 0], X[:, 1]
+    r11 = math.sqrt(float(a @ a))
+    if not r11 > 0.0:
+        return None
+    q1 = a / r11
+    r12 = float(q1 @ b)
+    rest = b - r12 * q1
+    r22 = math.sqrt(float(rest @ rest))
+    if not r22 > COLLINEAR * math.hypot(r11, r12):
+        return None
+    q2 = rest / r22
+
+    def solve(v):  # R^-1 Q^T v
+        second = float(q2 @ v) / r22
+        return np.array([(float(q1 @ v) - r12 * second) / r11, second])
+
+    theta = solve(y)
+    theta += solve(y - X @ theta)  # one step of refinement on the residual
+    inverse = np.array([1.0 / r11 ** 2 + (r12 / (r11 * r22)) ** 2, 1.0 / r22 ** 2])
+    return theta, inverse
+
+
+def _median(values: np.ndarray) -> float:
+    """``numpy.median`` of a finite 1-D array (the same value: the middle order statistic,
+    or the mean of the two), by one partition without its generic machinery."""
+    m = values.size
+    k = m // 2
+    if m == 0 or not np.isfinite(values).all():  # numpy's answer (NaN) and its warnings
+        return float(np.median(values))
+    if m % 2:
+        return float(np.partition(values, k)[k])
+    part = np.partition(values, (k - 1, k))
+    return float((part[k - 1] + part[k]) / 2.0)
+
+
 def _models(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray, motion=0.0) -> dict:
     """Each kind's linear model of the table above as ``(regressors, target)``; ``motion``
     the operating point's own change since the window's start (a scheduled trim), which a
@@ -156,6 +213,22 @@ def _models(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray, motion=0.0) -> di
     ones = np.ones((g_hat.size, 1))
     return {"stuck": (ones, g_hat + u_l + motion), "bias": (ones, g_hat),
             "drift": (np.column_stack([ones, t - t[0]]), g_hat), "ploe": (u_l[:, None], g_hat)}
+
+
+class Classified(NamedTuple):
+    """A window's kind, decided by :func:`classify_fault` from ``g_hat``, with what
+    :func:`fault_parameters` needs for that kind's parameters: every kind's fit
+    (``_fit``'s), the weights and the noise in their units, and the window's samples."""
+
+    kind: str
+    fits: dict
+    w: np.ndarray | None
+    noise_w: float
+    moves: bool
+    g_hat: np.ndarray
+    u_l: np.ndarray
+    t: np.ndarray | None
+    motion: np.ndarray | float
 
 
 def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = None,
@@ -169,24 +242,31 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
     change of the operating point's deflection since the window's start along a scheduled
     trajectory; the stuck value is then relative to the operating point at the start.
     ``before``: the reconstruction :data:`LOOKBACK` before the window's start (``None``:
-    not known), for the drift's continuity."""
+    not known), for the drift's continuity. The two steps are :func:`classify_fault` and
+    :func:`fault_parameters`."""
+    return fault_parameters(classify_fault(g_hat, u_l, t, motion, before), values)
+
+
+def classify_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = None,
+                   motion=None, before: float | None = None) -> Classified:
+    """The kind of :func:`estimate_fault` (the same arguments but ``values``) without the
+    parameters of the kind chosen: what a caller that needs only the kind computes."""
     g_hat = np.asarray(g_hat, float)
     u_l = np.asarray(u_l, float)
     motion = 0.0 if motion is None else np.asarray(motion, float)
     n = g_hat.size
     if n < 3:
-        return FaultEstimate("unknown", np.nan, np.inf, np.nan, np.inf, n)
+        return Classified("unknown", {}, None, 0.0, False, g_hat, u_l, None, motion)
     t = np.arange(n, dtype=float) if t is None else np.asarray(t, float)
     # the reconstruction's error grows with the reconstructed input (relative weights),
     # above a floor: the model's, or the noise of g_hat (from its sample-to-sample steps),
     # so that noise does not choose the weights
-    noise = 1.4826 * float(np.median(np.abs(np.diff(g_hat)))) / math.sqrt(2.0)
+    noise = 1.4826 * _median(np.abs(np.diff(g_hat))) / math.sqrt(2.0)
     w = 1.0 / np.hypot(max(RECONSTRUCTION_FLOOR, 3.0 * noise),
                        RECONSTRUCTION_RELATIVE * g_hat)
-    moves = np.std(u_l) > 1e-9
+    moves = bool(np.std(u_l) > 1e-9)
     fits = {kind: _fit(X, y, w) for kind, (X, y) in _models(g_hat, u_l, t, motion).items()
             if moves or kind != "ploe"}
-    residuals = {kind: fit[2] for kind, fit in fits.items()}
     # the misfit beyond the noise decides: a model that leaves only noise has none
     noise_w = noise * float(np.sqrt(np.mean(w * w)))
     continuous = True
@@ -197,6 +277,20 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
         error = math.hypot(max(RECONSTRUCTION_FLOOR, 3.0 * noise), RECONSTRUCTION_RELATIVE * b)
         continuous = abs(b - before) <= 1.25 * abs(r) * LOOKBACK + 3.0 * error
     kind = _classify(fits, moves, float(t[-1] - t[0]), noise_w, continuous)
+    return Classified(kind, fits, w, noise_w, moves, g_hat, u_l, t, motion)
+
+
+def fault_parameters(classified: Classified, values: np.ndarray | None = None
+                     ) -> FaultEstimate:
+    """The estimate of the window :func:`classify_fault` classified: the chosen kind's
+    parameters (from ``values``, as :func:`estimate_fault` says, when given)."""
+    kind, w, noise_w = classified.kind, classified.w, classified.noise_w
+    g_hat, u_l, t, motion = classified.g_hat, classified.u_l, classified.t, classified.motion
+    n = g_hat.size
+    if w is None:  # fewer than three samples
+        return FaultEstimate("unknown", np.nan, np.inf, np.nan, np.inf, n)
+    fits = dict(classified.fits)
+    residuals = {k: fit[2] for k, fit in fits.items()}
     if kind in fits:  # the chosen kind's model, its parameters from the other reconstruction
         X, y = _models(g_hat if values is None else np.asarray(values, float), u_l, t,
                        motion)[kind]
@@ -225,7 +319,7 @@ def estimate_fault(g_hat: np.ndarray, u_l: np.ndarray, t: np.ndarray | None = No
         (a,), (a_std,), _ = fits["ploe"]
         return FaultEstimate("ploe", float(1.0 + a), float(a_std), 0.0, 0.0, n,
                              residuals=residuals)
-    if moves:  # the free fit, for what it tells
+    if classified.moves:  # the free fit, for what it tells
         (a, b), (a_std, b_std), _ = _fit(np.column_stack([u_l, np.ones(n)]), g_hat, w)
         return FaultEstimate("unknown", float(1.0 + a), float(a_std), float(b), float(b_std),
                              n, residuals=residuals)

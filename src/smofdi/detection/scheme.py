@@ -35,7 +35,8 @@ from .estimation import (
     LOOKBACK,
     WHOLE_WINDOW_KINDS,
     FaultEstimate,
-    estimate_fault,
+    classify_fault,
+    fault_parameters,
     ploe_extent,
 )
 from .isolation import Isolation, isolate
@@ -298,24 +299,31 @@ def window_estimate(design: SMODesign, observer, result, actuator: int, column: 
     before = (float(np.mean(design.equivalent_input(observer.nu[back], observer.e_y[back])
                             [:, column])) if back.size else None)
 
-    def over(until: float) -> tuple[FaultEstimate, float]:
+    def looked(until: float):
+        """The window's kind up to ``until`` (:func:`classify_fault`), the interval-exact
+        reconstruction of its samples and the fraction of it without sliding."""
         window = inside & (t <= until)
         lost = float(1.0 - np.count_nonzero(window & held) / max(np.count_nonzero(window), 1))
         n = int(np.searchsorted(t[rows], until, side="right"))
         if n == 0:
-            return estimate_fault(np.zeros(0), np.zeros(0)), lost
+            return classify_fault(np.zeros(0), np.zeros(0)), None, lost
         motion = (None if track is None
                   else track[rows[:n], actuator - 1] - track[rows[0], actuator - 1])
-        return estimate_fault(steady[:n], u_l[:n], t[rows[:n]], values=exact[:n],
-                              motion=motion, before=before), lost
+        return (classify_fault(steady[:n], u_l[:n], t[rows[:n]], motion=motion, before=before),
+                exact[:n], lost)
 
-    first = over(end)
+    def estimated(look) -> tuple[FaultEstimate, float]:
+        classified, values, lost = look
+        return fault_parameters(classified, values), lost
+
+    first = estimated(looked(end))
     if limit == end:
         return first
-    longer = over(stop)
-    kind = longer[0].kind
-    if kind not in WHOLE_WINDOW_KINDS:
+    look = looked(stop)
+    kind = look[0].kind
+    if kind not in WHOLE_WINDOW_KINDS:  # only the kind of the longer look was needed
         return first
+    longer = estimated(look)
     # the same kind over both: the first look only where its model fits EVIDENCE-fold
     # better (against the error model; under noise both leave the noise, and more samples
     # win)
