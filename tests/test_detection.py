@@ -241,7 +241,7 @@ def test_the_two_regressor_fit_is_the_exact_least_squares_solution(spread):
     the parameters within ``10 cond(X) eps`` relative, as a backward-stable solver (numpy's
     SVD) is; the inverse Gram diagonal too, which ``inv(X^T X)`` misses by up to
     ``cond(X)^2 eps``; collinear columns are left to ``lstsq``."""
-    from smofdi.detection.estimation import _two_regressors
+    from smofdi.detection.estimation import _fit, _two_regressors
 
     rng = np.random.default_rng(21)
     n = 400
@@ -256,8 +256,12 @@ def test_the_two_regressor_fit_is_the_exact_least_squares_solution(spread):
     assert np.all(np.abs(inverse - gram) <= bound * gram)
     svd = np.linalg.lstsq(X, y, rcond=None)[0]
     assert np.all(np.abs(svd - exact) <= bound * np.abs(exact))  # the reference's own
-    assert _two_regressors(np.column_stack([u, 2.0 * u]), y) is None
+    collinear = np.column_stack([u, 2.0 * u])
+    assert _two_regressors(collinear, y) is None
     assert _two_regressors(np.column_stack([np.zeros(n), u]), y) is None
+    theta, _, _ = _fit(collinear, y / w, w)  # the fit falls back to lstsq's rank decision
+    assert np.allclose(theta, np.linalg.lstsq(collinear * w[:, None], y, rcond=None)[0],
+                       rtol=1e-12, atol=0.0)
 
 
 @given(st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=1, max_size=60))
