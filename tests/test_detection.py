@@ -600,6 +600,23 @@ def test_isolation_under_noise_averages_the_injection_before_its_norm():
     smoothed = isolate(t, results, designs, 1.0, 0.5, smoothing=0.4)
     assert smoothed.actuator == 1 and smoothed.candidates == (1,)
     assert smoothed.confidence > 0.5
+    # the scores are the trailing means over the whole record, read over the window (the
+    # isolation averages only the samples the window's means need), on a grid with a
+    # finer stretch too and for windows that start within one smoothing of the record's start
+    from smofdi.detection.residuals import moving_mean, unmatched_injection
+
+    uneven = np.concatenate([t[:800], t[800] + np.arange(0.0, 0.2, 0.0002), t[1000:]])
+    wiggle = np.column_stack([np.interp(uneven, t, nu[:, 0]), np.interp(uneven, t, nu[:, 1])])
+    for grid, signal in ((t, nu), (uneven, wiggle)):
+        runs = {i: SimpleNamespace(nu=signal, fault_estimate=signal @ np.linalg.pinv(d.E2).T)
+                for i, d in designs.items()}
+        for start in (0.1, 0.75, 1.5):
+            inside = (grid >= start) & (grid <= start + 0.5)
+            got = isolate(grid, runs, designs, start, 0.5, smoothing=0.4).residuals
+            for i in designs:
+                whole = moving_mean(grid, unmatched_injection(runs[i], designs[i]), 0.4)
+                expected = float(np.mean(np.linalg.norm(whole[inside], axis=1)))
+                assert got[i] == pytest.approx(expected, rel=1e-12, abs=0.0)
 
 
 def test_failed_single_and_pair_designs_are_both_recorded(loop, monkeypatch):

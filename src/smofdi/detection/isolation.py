@@ -50,10 +50,18 @@ def isolate(t: np.ndarray, results: dict[int, object], designs: dict[int, object
         scores = {i: float(np.mean(unmatched_residual(results[i], designs[i], inside)))
                   for i in results}
     else:
+        # the trailing means over the window need the samples from one smoothing window
+        # before its first one on: the slice from there (a mean over its own samples, the
+        # same terms as over the whole record)
+        first = int(np.argmax(inside))
+        lo = int(np.searchsorted(t, t[first] - smoothing, side="left"))
+        hi = first + int(np.count_nonzero(inside))
+        span, t_span = slice(lo, hi), t[lo:hi]
         scores = {}
         for i in results:
-            vector = moving_mean(t, unmatched_injection(results[i], designs[i]), smoothing)
-            scores[i] = float(np.mean(np.linalg.norm(vector[inside], axis=1)))
+            vector = moving_mean(t_span, unmatched_injection(results[i], designs[i], span),
+                                 smoothing)
+            scores[i] = float(np.mean(np.linalg.norm(vector[first - lo:], axis=1)))
     ranked = sorted(scores, key=scores.get)
     best = ranked[0]
     r_min = scores[best]
