@@ -287,7 +287,7 @@ def fault_parameters(classified: Classified, values: np.ndarray | None = None
     kind, w, noise_w = classified.kind, classified.w, classified.noise_w
     g_hat, u_l, t, motion = classified.g_hat, classified.u_l, classified.t, classified.motion
     n = g_hat.size
-    if w is None:  # fewer than three samples
+    if n < 3:  # too few samples to classify (classify_fault fitted nothing)
         return FaultEstimate("unknown", np.nan, np.inf, np.nan, np.inf, n)
     fits = dict(classified.fits)
     residuals = {k: fit[2] for k, fit in fits.items()}
